@@ -1,0 +1,61 @@
+"""Velocity commands to a differential-drive base, and the limits they are kept within (Table 1)."""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+
+@dataclass(frozen=True)
+class Limits:
+    """Acceleration and velocity constraints of the SegwayRMP-style base (paper Table 1)."""
+
+    v_max: float = 2.0  # m/s
+    omega_max: float = 3.0  # rad/s
+    v_dot_max: float = 3.0  # m/s^2
+    omega_dot_max: float = 7.0  # rad/s^2
+
+    def __post_init__(self) -> None:
+        for name in ("v_max", "omega_max", "v_dot_max", "omega_dot_max"):
+            value = getattr(self, name)
+            if not (math.isfinite(value) and value > 0.0):
+                raise ValueError(f"limit {name} must be finite and > 0, got {value!r}")
+
+
+@dataclass(frozen=True)
+class Command:
+    """Commanded translational (m/s) and rotational (rad/s) speed: the paper's a = (v_cmd, omega_cmd)."""
+
+    v: float
+    omega: float
+
+    def is_finite(self) -> bool:
+        return math.isfinite(self.v) and math.isfinite(self.omega)
+
+
+STOP = Command(0.0, 0.0)
+
+
+def clamp(value: float, low: float, high: float) -> float:
+    return low if value < low else high if value > high else value
+
+
+def limit_command(desired: Command, previous: Command, limits: Limits, dt: float) -> Command:
+    """The command sent to the base: within the speed limits, and changed from the previous one
+    by no more than the acceleration limits allow in one control period.
+
+    A command that is not finite is refused (the caller stops the robot instead).
+
+    Raises:
+        ValueError: desired is NaN or infinite.
+    """
+    if not desired.is_finite():
+        raise ValueError(f"command is not finite: {desired}")
+    dv, dw = limits.v_dot_max * dt, limits.omega_dot_max * dt
+    v = clamp(clamp(desired.v, previous.v - dv, previous.v + dv), -limits.v_max, limits.v_max)
+    omega = clamp(
+        clamp(desired.omega, previous.omega - dw, previous.omega + dw),
+        -limits.omega_max,
+        limits.omega_max,
+    )
+    return Command(v, omega)

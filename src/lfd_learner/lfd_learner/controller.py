@@ -1,0 +1,92 @@
+"""One control step of a policy driving the base: inputs -> observation -> policy -> command.
+
+The learner node, the teacher node and the headless experiment all run their policies through
+this class, so that one sequence of inputs gives one sequence of commands whichever runs it.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Protocol
+
+import numpy as np
+
+from lfd_learner.command import STOP, Command, Limits, limit_command
+from lfd_learner.geometry import Pose2D
+from lfd_learner.observations import ObservationTracker
+from lfd_learner.policy import Action
+
+
+class Policy(Protocol):
+    """A control policy in the robot's observation space, pi: O -> A."""
+
+    def act(self, observation: np.ndarray, previous: Command) -> Action:
+        """The action at this step, given the observation and the command of the step before."""
+        ...
+
+
+@dataclass(frozen=True)
+class Step:
+    """One control step as it was taken."""
+
+    stamp_ns: int  # stamp of the inputs
+    index: int  # steps since the last reset
+    observation: np.ndarray
+    command: Command  # what was sent: the policy's command within the limits
+    datapoints: tuple[int, ...]
+    distances: tuple[float, ...]
+
+
+class NonFiniteObservation(ValueError):
+    """The inputs gave an observation with NaN or infinite values: do not drive on it."""
+
+
+class Controller:
+    """A policy, the observations it is fed, and the command it last sent. Without a policy
+    (a learner that has not been shown anything yet) it can only observe."""
+
+    def __init__(self, policy: Policy | None, limits: Limits, dt: float) -> None:
+        self.policy = policy
+        self.limits = limits
+        self.dt = dt
+        self._tracker = ObservationTracker()
+        self._previous = STOP
+        self._index = 0
+
+    def reset(self) -> None:
+        """Start afresh, as at an episode's start: no previous step, the base at rest."""
+        self._tracker.reset()
+        self._previous = STOP
+        self._index = 0
+
+    def observe(self, robot: Pose2D, ball_x: float, ball_y: float) -> np.ndarray:
+        """The observation at this step, without acting on it.
+
+        Raises:
+            NonFiniteObservation: the inputs are not finite; the controller is reset.
+        """
+        observation = self._tracker.observe(robot, ball_x, ball_y)
+        if not np.isfinite(observation).all():
+            self.reset()
+            raise NonFiniteObservation(f"observation {observation} from robot {robot}, "
+                                       f"ball ({ball_x}, {ball_y}) is not finite")
+        return observation
+
+    def step(self, stamp_ns: int, robot: Pose2D, ball_x: float, ball_y: float) -> Step:
+        """Observe, act, and limit the command.
+
+        Raises:
+            NonFiniteObservation: as observe(); or the policy's command was not finite.
+        """
+        if self.policy is None:
+            raise RuntimeError("the controller has no policy to step with")
+        observation = self.observe(robot, ball_x, ball_y)
+        action = self.policy.act(observation, self._previous)
+        if not action.command.is_finite():
+            self.reset()
+            raise NonFiniteObservation(f"policy command {action.command} is not finite")
+        command = limit_command(action.command, self._previous, self.limits, self.dt)
+        step = Step(stamp_ns, self._index, observation, command, action.datapoints, action.distances)
+        self._previous = command
+        self._index += 1
+        return step

@@ -1,0 +1,273 @@
+"""A node that drives the base with a policy: what the learner node and the teacher node share.
+
+Inputs: nav_msgs/Odometry on `odom`, geometry_msgs/PoseStamped of the ball on `ball`, and the
+episodes on `lfd/episode`. Output: geometry_msgs/Twist (or TwistStamped) on `cmd_vel`.
+
+When a control step is taken (parameter input_sync):
+    exact   as soon as odometry and ball pose with the same stamp are in (the simulator, in real
+            time or in lockstep, where the simulator waits for this step's command)
+    latest  at every tick of a control_rate timer, on the newest inputs (a real base driver and
+            a separate ball tracker)
+
+Episodes (parameter follow_episodes): the node acts in the episodes whose phase is one of
+drive_phases (and the learner records in its record_phases), on the inputs stamped from the
+episode's start to its end. Inputs that arrive before the START event of their episode wait for
+it, so the first step of an episode never runs on the last one's state, whatever order the
+topics arrive in. With follow_episodes false the node drives whenever it is enabled.
+
+Safety: the node sends a zero command, at every control tick, while it should be driving and
+its inputs are older than input_timeout; on every step while it is disabled (service ~/enable),
+has no policy, or its inputs give no finite observation. Commands stay within the Table 1 limits.
+"""
+
+from __future__ import annotations
+
+import enum
+from collections.abc import Callable
+from dataclasses import dataclass
+from typing import TypeVar
+
+import numpy as np
+import rclpy
+from geometry_msgs.msg import PoseStamped, Twist, TwistStamped
+from nav_msgs.msg import Odometry
+from rcl_interfaces.msg import ParameterDescriptor, ParameterType
+from rclpy.executors import ExternalShutdownException
+from rclpy.experimental.events_executor import EventsExecutor
+from rclpy.node import Node
+from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
+from std_srvs.srv import SetBool
+
+from lfd_learner.command import STOP, Command, Limits
+from lfd_learner.controller import Controller, NonFiniteObservation, Step
+from lfd_learner.inputs import FrameError, Inputs, InputSync
+from lfd_learner.messages import ball_from_msg, odometry_from_msg, to_ns, to_time, twist_from_command
+from lfd_msgs.msg import EpisodeEvent
+
+# Reliable and deep enough that nothing is dropped while a callback runs long (a memory save).
+INPUT_QOS = QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE)
+COMMAND_QOS = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE)
+EPISODE_QOS = QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE,
+                         durability=DurabilityPolicy.TRANSIENT_LOCAL)
+_PENDING = 8  # inputs kept while waiting for their episode's START
+T = TypeVar("T")
+
+
+class Role(enum.Enum):
+    IDLE = "idle"
+    DRIVE = "drive"
+    RECORD = "record"
+
+
+@dataclass
+class Episode:
+    """The episode the node knows of, from its START (and END) events."""
+
+    episode_id: int
+    phase: str
+    role: Role
+    start_ns: int
+    end_ns: int | None = None
+    outcome: int = EpisodeEvent.OUTCOME_NONE
+    steps: int = 0
+
+
+class ControllerNode(Node):
+    """Subclasses set the policy (self.controller.policy) and may override the on_* hooks."""
+
+    def __init__(self, node_name: str, *, drive_phases: list[str], record_phases: list[str]) -> None:
+        super().__init__(node_name)
+        rate = self.declare_parameter("control_rate", 25.0).value
+        self.dt = 1.0 / rate
+        self.limits = Limits(*(self.declare_parameter(name, default).value for name, default in
+                               (("v_max", 2.0), ("omega_max", 3.0), ("v_dot_max", 3.0),
+                                ("omega_dot_max", 7.0))))
+        self.stamped_cmd = self.declare_parameter("stamped_cmd", False).value
+        sync = self.declare_parameter("input_sync", "exact").value
+        if sync not in ("exact", "latest"):
+            raise ValueError(f"input_sync must be 'exact' or 'latest', got {sync!r}")
+        timeout = self.declare_parameter("input_timeout", 2.0 / rate).value
+        self.input_timeout_ns = round(timeout * 1e9)
+        self.follow_episodes = self.declare_parameter("follow_episodes", True).value
+        self.drive_phases = self._string_list("drive_phases", drive_phases)
+        self.record_phases = self._string_list("record_phases", record_phases)
+        self.enabled = self.declare_parameter("enabled", True).value
+
+        self.controller = Controller(None, self.limits, self.dt)
+        self.sync = InputSync(exact=sync == "exact")
+        self.episode: Episode | None = None
+        self._pending: list[Inputs] = []
+        self._stopped = False  # the last command sent was a stop for lack of inputs
+
+        self._cmd_type = TwistStamped if self.stamped_cmd else Twist
+        self.cmd_publisher = self.create_publisher(self._cmd_type, "cmd_vel", COMMAND_QOS)
+        self.create_subscription(EpisodeEvent, "lfd/episode", self._on_episode, EPISODE_QOS)
+        self.create_subscription(Odometry, "odom", self._on_odometry, INPUT_QOS)
+        self.create_subscription(PoseStamped, "ball", self._on_ball, INPUT_QOS)
+        self.create_service(SetBool, "~/enable", self._on_enable)
+        self.create_timer(self.dt, self._on_tick)
+
+    def _string_list(self, name: str, default: list[str]) -> list[str]:
+        descriptor = ParameterDescriptor(type=ParameterType.PARAMETER_STRING_ARRAY)
+        return list(self.declare_parameter(name, default, descriptor).value)
+
+    # Hooks --------------------------------------------------------------------------------
+
+    def on_step(self, step: Step, episode: Episode | None) -> None:
+        """A step was driven (its command already sent)."""
+
+    def on_observation(self, stamp_ns: int, observation: np.ndarray, episode: Episode) -> None:
+        """A step of an episode in a record phase was observed."""
+
+    def on_episode_start(self, episode: Episode) -> None:
+        """An episode started (after the controller was reset)."""
+
+    def on_episode_end(self, episode: Episode) -> None:
+        """The END event of the current episode arrived (its last inputs may still come)."""
+
+    # Inputs -------------------------------------------------------------------------------
+
+    def _on_odometry(self, msg: Odometry) -> None:
+        self._take(self.sync.add_odometry, odometry_from_msg(msg))
+
+    def _on_ball(self, msg: PoseStamped) -> None:
+        self._take(self.sync.add_ball, ball_from_msg(msg))
+
+    def _take(self, add: Callable[[T], Inputs | None], item: T) -> None:
+        try:
+            inputs = add(item)
+        except FrameError as error:
+            self.get_logger().error(str(error), throttle_duration_sec=1.0)
+            return
+        if inputs is not None:
+            self._on_inputs(inputs)
+
+    def _on_inputs(self, inputs: Inputs) -> None:
+        if not self.follow_episodes:
+            self._act(inputs, None, Role.DRIVE)
+            return
+        episode = self.episode
+        if episode is None or inputs.stamp_ns < episode.start_ns:
+            self._pending = [*self._pending[-(_PENDING - 1):], inputs]
+            return
+        if episode.end_ns is not None and inputs.stamp_ns > episode.end_ns:
+            return
+        if episode.role is not Role.IDLE:
+            self._act(inputs, episode, episode.role)
+
+    def _act(self, inputs: Inputs, episode: Episode | None, role: Role) -> None:
+        self._stopped = False
+        if role is Role.RECORD:
+            try:
+                observation = self.controller.observe(inputs.robot, inputs.ball_x, inputs.ball_y)
+            except NonFiniteObservation as error:
+                self.get_logger().error(f"not recording this step: {error}", throttle_duration_sec=1.0)
+                return
+            self.on_observation(inputs.stamp_ns, observation, episode)
+            return
+        if not self.enabled or self.controller.policy is None:
+            self.controller.reset()
+            self.send(STOP, inputs.stamp_ns)
+            return
+        try:
+            step = self.controller.step(inputs.stamp_ns, inputs.robot, inputs.ball_x, inputs.ball_y)
+        except NonFiniteObservation as error:
+            self.get_logger().error(f"stopping: {error}", throttle_duration_sec=1.0)
+            self.send(STOP, inputs.stamp_ns)
+            return
+        self.send(step.command, inputs.stamp_ns)
+        self.on_step(step, episode)
+
+    def send(self, command: Command, stamp_ns: int) -> None:
+        twist = twist_from_command(command)
+        if self.stamped_cmd:
+            msg = TwistStamped()
+            msg.header.stamp = to_time(stamp_ns)
+            msg.header.frame_id = "base_link"
+            msg.twist = twist
+            self.cmd_publisher.publish(msg)
+        else:
+            self.cmd_publisher.publish(twist)
+
+    # Episodes -----------------------------------------------------------------------------
+
+    def role_of(self, phase: str) -> Role:
+        if phase in self.drive_phases:
+            return Role.DRIVE
+        if phase in self.record_phases:
+            return Role.RECORD
+        return Role.IDLE
+
+    def _on_episode(self, msg: EpisodeEvent) -> None:
+        if msg.event == EpisodeEvent.START:
+            episode = Episode(msg.episode_id, msg.phase, self.role_of(msg.phase),
+                              to_ns(msg.start_stamp))
+            self.episode = episode
+            self.controller.reset()
+            self.on_episode_start(episode)
+            pending, self._pending = self._pending, []
+            for inputs in pending:
+                if inputs.stamp_ns >= episode.start_ns:
+                    self._on_inputs(inputs)
+        elif self.episode is not None and msg.episode_id == self.episode.episode_id:
+            self.episode.end_ns = to_ns(msg.end_stamp)
+            self.episode.outcome = msg.outcome
+            self.episode.steps = msg.steps
+            self.on_episode_end(self.episode)
+
+    def _driving(self) -> bool:
+        if not self.follow_episodes:
+            return True
+        episode = self.episode
+        return episode is not None and episode.role is Role.DRIVE and episode.end_ns is None
+
+    # Control timer ------------------------------------------------------------------------
+
+    def _on_tick(self) -> None:
+        if not self._driving():
+            return
+        now_ns = self.get_clock().now().nanoseconds
+        newest = self.sync.oldest_input_ns()
+        if self.episode is not None and (newest is None or newest < self.episode.start_ns):
+            newest = self.episode.start_ns  # the START event counts as fresh input
+        if newest is None or now_ns - newest > self.input_timeout_ns:
+            if not self._stopped:
+                self.get_logger().warning("inputs are stale: stopping the robot")
+            self._stopped = True
+            self.controller.reset()
+            self.send(STOP, now_ns)
+            return
+        if not self.sync.exact:
+            inputs = self.sync.latest()
+            if inputs is not None:
+                self._act(inputs, self.episode, Role.DRIVE)
+
+    def _on_enable(self, request: SetBool.Request, response: SetBool.Response) -> SetBool.Response:
+        self.enabled = request.data
+        if not self.enabled:
+            self.controller.reset()
+            if self._driving():
+                self.send(STOP, self.get_clock().now().nanoseconds)
+        response.success = True
+        response.message = "enabled" if self.enabled else "disabled: sending zero commands"
+        return response
+
+
+def spin(node_factory: Callable[[], Node], args: list[str] | None = None) -> None:
+    """main() of a node: init, spin until Ctrl-C or shutdown, clean up (ros2/examples style)."""
+    rclpy.init(args=args)
+    node = None
+    try:
+        node = node_factory()
+        # The events executor halves the per-step cost of the lockstep graph (bench/); its
+        # spin() of rclpy 7.1 stops serving callbacks here, spin_once() does not.
+        executor = EventsExecutor()
+        executor.add_node(node)
+        while rclpy.ok():
+            executor.spin_once(timeout_sec=0.1)
+    except (KeyboardInterrupt, ExternalShutdownException):
+        pass
+    finally:
+        if node is not None:
+            node.destroy_node()
+        rclpy.try_shutdown()

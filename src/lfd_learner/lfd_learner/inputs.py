@@ -1,0 +1,125 @@
+"""A control step's inputs, paired from the robot's odometry and the ball's pose.
+
+Two ways of pairing:
+    exact   the odometry and the ball pose that carry the same stamp make one step (a simulator,
+            or any source that stamps both from one clock); each stamp is used once.
+    latest  the newest odometry and ball pose, whenever the caller's control timer asks.
+
+The ball pose may be given in the odometry's frame (its header.frame_id, e.g. odom: a global
+tracker or the simulator) or in the robot's (its child_frame_id, e.g. base_link: a tracker on
+the robot), and is then moved into the odometry frame with the robot's pose of the same step.
+Any other frame is refused: a wrong observation is worse than none.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+from lfd_learner.geometry import Pose2D, to_odom
+
+
+@dataclass(frozen=True)
+class Inputs:
+    """What one control step acts on, in the odometry frame."""
+
+    stamp_ns: int
+    robot: Pose2D
+    ball_x: float
+    ball_y: float
+
+
+@dataclass(frozen=True)
+class Odometry:
+    stamp_ns: int
+    frame_id: str
+    child_frame_id: str
+    pose: Pose2D
+
+
+@dataclass(frozen=True)
+class BallPose:
+    stamp_ns: int
+    frame_id: str
+    x: float
+    y: float
+
+
+class FrameError(ValueError):
+    """The ball pose is in a frame that is neither the odometry's nor the robot's."""
+
+
+def pair(odometry: Odometry, ball: BallPose) -> Inputs:
+    """The inputs of one step.
+
+    Raises:
+        FrameError: the ball's frame is neither odometry.frame_id nor odometry.child_frame_id.
+    """
+    if ball.frame_id == odometry.frame_id:
+        x, y = ball.x, ball.y
+    elif ball.frame_id == odometry.child_frame_id:
+        x, y = to_odom(odometry.pose, ball.x, ball.y)
+    else:
+        raise FrameError(
+            f"ball pose is in frame {ball.frame_id!r}; expected the odometry frame "
+            f"{odometry.frame_id!r} or the robot frame {odometry.child_frame_id!r}")
+    return Inputs(odometry.stamp_ns, odometry.pose, x, y)
+
+
+_UNPAIRED = 64  # exact mode: unpaired messages kept per input
+
+
+class InputSync:
+    """Collects odometry and ball poses as they arrive, and hands out complete steps."""
+
+    def __init__(self, exact: bool) -> None:
+        self.exact = exact
+        self._odometry: dict[int, Odometry] = {}
+        self._balls: dict[int, BallPose] = {}
+        self._last_ns = -1  # stamp of the last step handed out in exact mode
+        self.newest_odometry_ns: int | None = None
+        self.newest_ball_ns: int | None = None
+
+    def add_odometry(self, odometry: Odometry) -> Inputs | None:
+        """Keep it; in exact mode, the step it completes, if any."""
+        if self.newest_odometry_ns is None or odometry.stamp_ns > self.newest_odometry_ns:
+            self.newest_odometry_ns = odometry.stamp_ns
+        return self._keep(self._odometry, odometry.stamp_ns, odometry)
+
+    def add_ball(self, ball: BallPose) -> Inputs | None:
+        """Keep it; in exact mode, the step it completes, if any."""
+        if self.newest_ball_ns is None or ball.stamp_ns > self.newest_ball_ns:
+            self.newest_ball_ns = ball.stamp_ns
+        return self._keep(self._balls, ball.stamp_ns, ball)
+
+    def latest(self) -> Inputs | None:
+        """The newest odometry with the newest ball pose (None until both arrived)."""
+        if self.exact or not (self._odometry and self._balls):
+            return None
+        return pair(self._odometry[max(self._odometry)], self._balls[max(self._balls)])
+
+    def oldest_input_ns(self) -> int | None:
+        """Stamp of the older of the newest odometry and the newest ball pose (None until both
+        arrived): how fresh the inputs are."""
+        if self.newest_odometry_ns is None or self.newest_ball_ns is None:
+            return None
+        return min(self.newest_odometry_ns, self.newest_ball_ns)
+
+    def _keep(self, store: dict, stamp_ns: int, item: Odometry | BallPose) -> Inputs | None:
+        if not self.exact:
+            if not store or stamp_ns >= max(store):
+                store.clear()
+                store[stamp_ns] = item
+            return None
+        if stamp_ns <= self._last_ns:
+            return None
+        store[stamp_ns] = item
+        odometry, ball = self._odometry.get(stamp_ns), self._balls.get(stamp_ns)
+        if odometry is None or ball is None:
+            while len(store) > _UNPAIRED:
+                del store[min(store)]
+            return None
+        self._last_ns = stamp_ns
+        for pending in (self._odometry, self._balls):
+            for stamp in [s for s in pending if s <= stamp_ns]:
+                del pending[stamp]
+        return pair(odometry, ball)

@@ -1,0 +1,240 @@
+"""The learner node: records demonstrations into its memory M, drives with pi = NN(o, M), and
+applies the teacher's critique to M (paper sections 4.2 and 5.1, Eq. 2, 3 and 9).
+
+Besides what every ControllerNode does (controller_node.py):
+    records    in record_phases (train), the commands on cmd_vel, whoever sends them, paired
+               with its own observations (demonstration.py); at the episode's end the
+               demonstration is added to M and M is saved
+    publishes  lfd/decision (lfd_msgs/Decision) at every step it drives: the trace credit
+               assignment needs; lfd/memory (lfd_msgs/MemoryStatus) whenever M changes
+    serves     ~/apply_critique (lfd_msgs/srv/ApplyCritique): Eq. 3 over per-step labels of an
+               episode it drove; M is saved before the answer, and a refused request (or a
+               failed save) leaves M and its file exactly as they were
+"""
+
+from __future__ import annotations
+
+from collections import OrderedDict, deque
+from pathlib import Path
+
+import numpy as np
+from geometry_msgs.msg import Twist, TwistStamped
+from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
+
+from lfd_learner.command import Command
+from lfd_learner.controller import Step
+from lfd_learner.controller_node import INPUT_QOS, ControllerNode, Episode, Role, spin
+from lfd_learner.critique_update import CritiquedStep, CritiqueError, critique_update
+from lfd_learner.demonstration import DemonstrationRecorder
+from lfd_learner.memory import Memory
+from lfd_learner.memory_file import MemoryFileError, load_memory, save_memory
+from lfd_learner.messages import command_from_twist, decision_msg, to_ns, to_time
+from lfd_learner.policy import NearestNeighbourPolicy
+from lfd_msgs.msg import Decision, EpisodeEvent, MemoryStatus
+from lfd_msgs.srv import ApplyCritique
+
+STATUS_QOS = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
+                        durability=DurabilityPolicy.TRANSIENT_LOCAL)
+TRACE_QOS = QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE)
+
+
+class LearnerNode(ControllerNode):
+    def __init__(self) -> None:
+        super().__init__("learner", drive_phases=["critique", "test"], record_phases=["train"])
+        memory_file = self.declare_parameter("memory_file", "~/.ros/lfd/memory.npz").value
+        self.memory_file = Path(memory_file).expanduser()
+        lookup = self.declare_parameter("lookup", "grouped").value
+        self.kappa = self.declare_parameter("kappa", 0.1).value
+        self.cap = self.declare_parameter("cap", 1.0).value
+        self.traces_kept = self.declare_parameter("traces_kept", 500).value
+        self.demonstration_grace = self.declare_parameter("demonstration_grace", 1.0).value
+
+        if self.memory_file.exists():
+            memory = load_memory(self.memory_file)  # a bad file stops the node with its reason
+            if memory.lookup != lookup:
+                raise MemoryFileError(f"{self.memory_file}: memory uses the {memory.lookup!r} "
+                                      f"lookup, the learner is configured for {lookup!r}")
+            self.get_logger().info(f"loaded {len(memory)} datapoints (revision {memory.revision}) "
+                                   f"from {self.memory_file}")
+        else:
+            memory = Memory.empty(lookup)
+            self.get_logger().info(f"no memory at {self.memory_file} yet: demonstrate the task")
+        self.memory = memory
+        self.controller.policy = NearestNeighbourPolicy(memory) if len(memory) else None
+        self._last_trajectory = int(memory.trajectory[-1]) if len(memory) else 0
+
+        self._traces: OrderedDict[int, tuple[Episode, list[Step]]] = OrderedDict()
+        self._recording: tuple[Episode, DemonstrationRecorder] | None = None
+        # Commands that arrive before the START event of their demonstration.
+        self._early_commands: deque[tuple[int, Command]] = deque(maxlen=64)
+        self._grace_timer = None
+
+        self.decision_publisher = self.create_publisher(Decision, "lfd/decision", TRACE_QOS)
+        self.status_publisher = self.create_publisher(MemoryStatus, "lfd/memory", STATUS_QOS)
+        self.create_subscription(self._cmd_type, "cmd_vel", self._on_teacher_command, INPUT_QOS)
+        self.create_service(ApplyCritique, "~/apply_critique", self._on_apply_critique)
+        self._publish_status()
+
+    # Driving ------------------------------------------------------------------------------
+
+    def on_step(self, step: Step, episode: Episode | None) -> None:
+        episode_id = episode.episode_id if episode else 0
+        self.decision_publisher.publish(decision_msg(step, episode_id, self.memory.revision))
+        if episode is not None:
+            self._traces[episode.episode_id][1].append(step)
+
+    def on_episode_start(self, episode: Episode) -> None:
+        if self._recording is not None:
+            self._finish_demonstration()
+        if episode.role is Role.DRIVE:
+            self._traces[episode.episode_id] = (episode, [])
+            while len(self._traces) > self.traces_kept:
+                self._traces.popitem(last=False)
+        elif episode.role is Role.RECORD:
+            recorder = DemonstrationRecorder(self.limits, self.dt)
+            for stamp, command in self._early_commands:
+                if stamp >= episode.start_ns:
+                    recorder.add_command(stamp, command)
+            self._early_commands.clear()
+            self._recording = (episode, recorder)
+
+    def on_episode_end(self, episode: Episode) -> None:
+        if self._recording is not None and self._recording[0] is episode:
+            if self._demonstration_complete():
+                self._finish_demonstration()
+            else:
+                self._grace_timer = self.create_timer(self.demonstration_grace,
+                                                      self._finish_demonstration)
+
+    # Recording ----------------------------------------------------------------------------
+
+    def on_observation(self, stamp_ns: int, observation: np.ndarray, episode: Episode) -> None:
+        if self._recording is not None and self._recording[0] is episode:
+            self._recording[1].add_observation(stamp_ns, observation)
+            if episode.end_ns is not None and self._demonstration_complete():
+                self._finish_demonstration()
+
+    def _on_teacher_command(self, msg: Twist | TwistStamped) -> None:
+        stamp = to_ns(msg.header.stamp) if self.stamped_cmd else self.get_clock().now().nanoseconds
+        command = command_from_twist(msg)
+        if self._recording is None:
+            self._early_commands.append((stamp, command))
+            return
+        episode, recorder = self._recording
+        if not recorder.add_command(stamp, command):
+            self.get_logger().error("ignoring a demonstrated command that is not finite",
+                                    throttle_duration_sec=1.0)
+        elif episode.end_ns is not None and self._demonstration_complete():
+            self._finish_demonstration()
+
+    def _demonstration_complete(self) -> bool:
+        """Every step the episode took has its observation and (with stamped commands, which
+        tell their step) its command: the demonstration can be added."""
+        episode, recorder = self._recording
+        expected = episode.steps
+        observed = recorder.steps_before(episode.end_ns)
+        return observed == expected and (not self.stamped_cmd or
+                                         recorder.missing_commands(episode.end_ns) == 0)
+
+    def _finish_demonstration(self) -> None:
+        if self._grace_timer is not None:
+            self._grace_timer.cancel()
+            self.destroy_timer(self._grace_timer)
+            self._grace_timer = None
+        if self._recording is None:
+            return
+        episode, recorder = self._recording
+        self._recording = None
+        end_ns = episode.end_ns
+        if end_ns is None or episode.outcome == EpisodeEvent.OUTCOME_ABORTED:
+            self.get_logger().warning(f"episode {episode.episode_id} did not end: not recorded")
+            return
+        trajectory = recorder.trajectory(end_ns)
+        if len(trajectory) < episode.steps:
+            self.get_logger().warning(f"episode {episode.episode_id}: recorded {len(trajectory)} "
+                                      f"of {episode.steps} steps")
+        if len(trajectory) == 0:
+            return
+        memory = self.memory.with_demonstration(episode.episode_id, trajectory)
+        if self._commit(memory):
+            self._last_trajectory = episode.episode_id
+            self.controller.policy = NearestNeighbourPolicy(memory)
+            self._publish_status()
+
+    # Critique -----------------------------------------------------------------------------
+
+    def _on_apply_critique(self, request: ApplyCritique.Request,
+                           response: ApplyCritique.Response) -> ApplyCritique.Response:
+        response.memory_revision = self.memory.revision
+        try:
+            steps = self._critiqued_steps(request)
+            memory, changes = critique_update(self.memory, steps, self.kappa, self.cap)
+        except CritiqueError as error:
+            response.success, response.message = False, str(error)
+            return response
+        if not self._commit(memory):
+            response.success, response.message = False, f"could not save {self.memory_file}"
+            return response
+        self.controller.policy = self.controller.policy.with_memory(memory)
+        self._publish_status()
+        response.success = True
+        response.message = f"{sum(s.g < 1.0 for s in steps)} bad steps, {len(changes)} scaling factors raised"
+        response.memory_revision = memory.revision
+        response.datapoint = [change.datapoint for change in changes]
+        response.group = [change.group for change in changes]
+        response.m_before = [change.m_before for change in changes]
+        response.m_after = [change.m_after for change in changes]
+        return response
+
+    def _critiqued_steps(self, request: ApplyCritique.Request) -> list[CritiquedStep]:
+        if request.episode_id not in self._traces:
+            raise CritiqueError(f"episode {request.episode_id} is not one this learner drove "
+                                f"(it keeps the last {self.traces_kept})")
+        episode, trace = self._traces[request.episode_id]
+        if episode.end_ns is None:
+            raise CritiqueError(f"episode {request.episode_id} has not ended")
+        steps, labels = list(request.steps), list(request.g)
+        if not steps:
+            raise CritiqueError("no steps to critique")
+        if len(steps) != len(labels):
+            raise CritiqueError(f"{len(steps)} steps but {len(labels)} labels")
+        if len(set(steps)) != len(steps):
+            raise CritiqueError("a step is labelled more than once")
+        by_index = {step.index: step for step in trace if step.stamp_ns < episode.end_ns}
+        unknown = [i for i in steps if i not in by_index]
+        if unknown:
+            raise CritiqueError(f"episode {request.episode_id} has steps 0-{len(by_index) - 1}; "
+                                f"no step {unknown[0]}")
+        return [CritiquedStep(by_index[i].observation, by_index[i].datapoints, float(g))
+                for i, g in sorted(zip(steps, labels, strict=True))]
+
+    # Memory -------------------------------------------------------------------------------
+
+    def _commit(self, memory: Memory) -> bool:
+        """Save, then use, the new memory; on a failed save keep the old one."""
+        try:
+            save_memory(memory, self.memory_file)
+        except OSError as error:
+            self.get_logger().error(f"could not save the memory to {self.memory_file}: {error}")
+            return False
+        self.memory = memory
+        return True
+
+    def _publish_status(self) -> None:
+        msg = MemoryStatus()
+        msg.header.stamp = to_time(self.get_clock().now().nanoseconds)
+        msg.lookup = self.memory.lookup
+        msg.datapoints = len(self.memory)
+        msg.trajectories = len(np.unique(self.memory.trajectory))
+        msg.last_trajectory = self._last_trajectory
+        msg.revision = self.memory.revision
+        msg.file = str(self.memory_file)
+        self.status_publisher.publish(msg)
+
+
+def main(args: list[str] | None = None) -> None:
+    spin(LearnerNode, args)
+
+
+if __name__ == "__main__":
+    main()

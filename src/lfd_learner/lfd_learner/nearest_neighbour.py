@@ -1,0 +1,87 @@
+"""Exact 1-nearest-neighbour under a per-datapoint scaled distance (paper Eq. 2 and 9).
+
+D_i = m_i * ||z - z_i||^2, with z the observation in range-normalised coordinates (so the squared
+norm is (o - o_i)^T Sigma^-1 (o - o_i), Sigma the diagonal of squared ranges) and m_i >= 1.
+
+Because m_i >= 1, the plain squared distance bounds D_i from below: once the k-th nearest point
+by plain distance is farther than the best scaled candidate so far, no point beyond it can win.
+The KD-tree is built once on the datapoints; changing m never rebuilds it.
+
+Ties: among datapoints at exactly the same scaled distance, the one with the lowest index wins
+(as numpy.argmin does over the whole memory).
+"""
+
+from __future__ import annotations
+
+import math
+import os
+from collections.abc import Sequence
+
+import numpy as np
+
+# One query point at a time: OpenMP worker threads would only spin on the other core.
+os.environ.setdefault("OMP_NUM_THREADS", "1")
+from pykdtree.kdtree import KDTree
+
+_FIRST_K = 4
+# Relative slack for the difference between the tree's arithmetic and scaled_distances'.
+_SLACK = 1e-9
+
+
+def scaled_distances(z: np.ndarray, points: np.ndarray, m: np.ndarray) -> np.ndarray:
+    """D = m * sum_k (point_k - z_k)^2 for each row of points, the squares summed in the order of
+    k. This is Eq. 9; ScaledNearestNeighbour.query does the same operations in the same order
+    on scalars, so both give the same bits."""
+    diff = points - z
+    total = diff[:, 0] * diff[:, 0]
+    for k in range(1, diff.shape[1]):
+        total = total + diff[:, k] * diff[:, k]
+    return m * total
+
+
+def brute_force_nearest(z: np.ndarray, points: np.ndarray, m: np.ndarray) -> tuple[int, float]:
+    """(index, D) of the nearest datapoint, by computing D for every one."""
+    distances = scaled_distances(z, points, m)
+    index = int(np.argmin(distances))
+    return index, float(distances[index])
+
+
+class ScaledNearestNeighbour:
+    """A KD-tree over fixed datapoints, queried exactly under any scaling m >= 1."""
+
+    def __init__(self, points: np.ndarray) -> None:
+        points = np.ascontiguousarray(points, dtype=np.float64)
+        if points.ndim != 2 or len(points) == 0:
+            raise ValueError(f"need a non-empty (n, dims) array of datapoints, got {points.shape}")
+        self._tree = KDTree(points)
+        self._rows: list[list[float]] = points.tolist()
+
+    def __len__(self) -> int:
+        return len(self._rows)
+
+    def query(self, z: np.ndarray, m: Sequence[float]) -> tuple[int, float]:
+        """(index, D) of the datapoint with the smallest scaled distance to z.
+
+        Args:
+            z: the query, in the same coordinates as the datapoints.
+            m: the scaling factor of every datapoint, each >= 1 (the memory keeps that
+                invariant); a list is fastest.
+        """
+        n = len(self._rows)
+        query = np.asarray(z, dtype=np.float64).reshape(1, -1)
+        zs = query[0].tolist()
+        k = min(_FIRST_K, n)
+        while True:
+            plain, indices = self._tree.query(query, k=k, sqr_dists=True)
+            best_index, best = -1, math.inf
+            for i in indices.reshape(-1).tolist():
+                total = 0.0
+                for p, q in zip(self._rows[i], zs):  # noqa: B905 (strict costs 1 us a query)
+                    difference = p - q
+                    total += difference * difference
+                distance = m[i] * total
+                if distance < best or (distance == best and i < best_index):
+                    best_index, best = i, distance
+            if k == n or float(plain.reshape(-1)[-1]) * (1.0 - _SLACK) > best:
+                return best_index, best
+            k = min(4 * k, n)

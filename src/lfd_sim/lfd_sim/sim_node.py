@@ -1,0 +1,275 @@
+"""The simulator node: the world of world.py on the ROS graph, in place of a real base driver.
+
+Publishes, at every control step: nav_msgs/Odometry on `odom` (frame odom -> base_link, REP-105)
+and the ball's geometry_msgs/PoseStamped on `ball` (odom frame); lfd_msgs/EpisodeEvent on
+`lfd/episode` at every start and end. Takes geometry_msgs/Twist (or TwistStamped, parameter
+stamped_cmd) on `cmd_vel`. Serves ~/reset (lfd_msgs/srv/Reset) to start an episode.
+
+Clock modes (parameter clock_mode):
+    realtime  a wall-clock timer steps the world at control_rate, with the latest command
+              (dropped after cmd_timeout, as a base driver's watchdog does)
+    lockstep  the node publishes /clock; after each state it waits for the command of that step
+              (with stamped_cmd, one stamped with the state's stamp) and steps as soon as it
+              arrives, or after lockstep_timeout s of wall time with the command it holds.
+              Deterministic, and as fast as the controller answers.
+
+Bad input never breaks the world: a command that is not finite is taken as a stop (and logged),
+speeds beyond the limits are clamped by the low-level controller, a command between episodes is
+ignored, and a reset to an unknown phase, set or index, or an invalid initial condition, is
+refused with the reason.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+
+from geometry_msgs.msg import PoseStamped, Twist, TwistStamped
+from lfd_learner.command import STOP, Command
+from lfd_learner.controller_node import EPISODE_QOS, INPUT_QOS, spin
+from lfd_learner.geometry import quaternion_from_yaw
+from lfd_learner.messages import command_from_twist, to_ns, to_time
+from nav_msgs.msg import Odometry
+from rclpy.node import Node
+from rclpy.qos import QoSProfile, ReliabilityPolicy
+from rosgraph_msgs.msg import Clock
+
+from lfd_msgs.msg import EpisodeEvent
+from lfd_msgs.msg import InitialCondition as InitialConditionMsg
+from lfd_msgs.srv import Reset
+from lfd_sim import initial_conditions
+from lfd_sim.world import InitialCondition, InvalidInitialCondition, Outcome, World, WorldConfig, WorldState
+
+PHASES = ("train", "critique", "test", "teacher")
+CLOCK_QOS = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE)
+_WORLD_PARAMETERS = {
+    "control_rate": 25.0, "v_max": 2.0, "omega_max": 3.0, "v_dot_max": 3.0, "omega_dot_max": 7.0,
+    "alpha": 0.99, "ball_speed_max": 2.5, "x_min": 0.0, "x_max": 5.0, "y_min": -5.0, "y_max": 5.0,
+    "success_distance": 0.3, "time_limit": 6.0,
+}
+
+
+@dataclass
+class RunningEpisode:
+    episode_id: int
+    phase: str
+    initial: InitialCondition
+    start_ns: int
+
+
+def initial_condition_msg(initial: InitialCondition) -> InitialConditionMsg:
+    return InitialConditionMsg(
+        set=initial.set, index=initial.index, ball_x=initial.ball_x, ball_y=initial.ball_y,
+        ball_vx=initial.ball_vx, ball_vy=initial.ball_vy, robot_x=initial.robot_x,
+        robot_y=initial.robot_y, robot_theta=initial.robot_theta)
+
+
+def initial_condition_from_msg(msg: InitialConditionMsg) -> InitialCondition:
+    return InitialCondition(msg.ball_x, msg.ball_y, msg.ball_vx, msg.ball_vy, msg.robot_x,
+                            msg.robot_y, msg.robot_theta, msg.set, msg.index)
+
+
+def odometry_msg(state: WorldState, stamp_ns: int, odom_frame: str, base_frame: str) -> Odometry:
+    msg = Odometry()
+    msg.header.stamp = to_time(stamp_ns)
+    msg.header.frame_id = odom_frame
+    msg.child_frame_id = base_frame
+    msg.pose.pose.position.x = state.robot.x
+    msg.pose.pose.position.y = state.robot.y
+    o = msg.pose.pose.orientation
+    o.x, o.y, o.z, o.w = quaternion_from_yaw(state.robot.theta)
+    msg.twist.twist.linear.x = state.robot.v
+    msg.twist.twist.angular.z = state.robot.omega
+    return msg
+
+
+def ball_msg(state: WorldState, stamp_ns: int, odom_frame: str) -> PoseStamped:
+    msg = PoseStamped()
+    msg.header.stamp = to_time(stamp_ns)
+    msg.header.frame_id = odom_frame
+    msg.pose.position.x = state.ball.x
+    msg.pose.position.y = state.ball.y
+    msg.pose.orientation.w = 1.0
+    return msg
+
+
+class SimulatorNode(Node):
+    def __init__(self) -> None:
+        super().__init__("simulator")
+        parameters = {name: self.declare_parameter(name, default).value
+                      for name, default in _WORLD_PARAMETERS.items()}
+        self.config = WorldConfig.from_parameters(parameters)
+        self.dt_ns = round(self.config.dt * 1e9)
+        self.world = World(self.config)
+        sets_file = Path(self.declare_parameter("initial_conditions", "config/initial_conditions.csv").value)
+        self.sets = initial_conditions.load(sets_file)
+        self.clock_mode = self.declare_parameter("clock_mode", "realtime").value
+        if self.clock_mode not in ("realtime", "lockstep"):
+            raise ValueError(f"clock_mode must be 'realtime' or 'lockstep', got {self.clock_mode!r}")
+        self.lockstep = self.clock_mode == "lockstep"
+        self.lockstep_timeout = self.declare_parameter("lockstep_timeout", 1.0).value
+        self.cmd_timeout_ns = round(self.declare_parameter("cmd_timeout", 0.5).value * 1e9)
+        self.stamped_cmd = self.declare_parameter("stamped_cmd", False).value
+        self.reset_gap_ns = round(self.declare_parameter("reset_gap", 1.0).value * 1e9)
+        self.odom_frame = self.declare_parameter("odom_frame", "odom").value
+        self.base_frame = self.declare_parameter("base_frame", "base_link").value
+
+        self.episode: RunningEpisode | None = None
+        self._next_episode_id = 1
+        self._time_ns = 0  # lockstep: the simulated clock
+        self._stamp_ns = 0  # stamp of the state last published
+        self._command = STOP
+        self._command_ns: int | None = None  # when the held command arrived (node clock)
+        self._fresh_command = False  # lockstep: the current step's command has arrived
+
+        self.odom_publisher = self.create_publisher(Odometry, "odom", INPUT_QOS)
+        self.ball_publisher = self.create_publisher(PoseStamped, "ball", INPUT_QOS)
+        self.episode_publisher = self.create_publisher(EpisodeEvent, "lfd/episode", EPISODE_QOS)
+        cmd_type = TwistStamped if self.stamped_cmd else Twist
+        self.create_subscription(cmd_type, "cmd_vel", self._on_command, INPUT_QOS)
+        self.create_service(Reset, "~/reset", self._on_reset)
+        if self.lockstep:
+            self.clock_publisher = self.create_publisher(Clock, "/clock", CLOCK_QOS)
+            self._publish_clock()
+            self._watchdog = self.create_timer(self.lockstep_timeout, self._on_lockstep_timeout)
+            self._watchdog.cancel()
+        else:
+            self.create_timer(self.config.dt, self._on_tick)
+
+    def now_ns(self) -> int:
+        return self._time_ns if self.lockstep else self.get_clock().now().nanoseconds
+
+    # Commands -----------------------------------------------------------------------------
+
+    def _on_command(self, msg: Twist | TwistStamped) -> None:
+        if self.episode is None:
+            self.get_logger().warning("no episode is running: command ignored (call ~/reset)",
+                                      throttle_duration_sec=5.0)
+            return
+        command = command_from_twist(msg)
+        if not command.is_finite():
+            self.get_logger().error(f"command {command} is not finite: taken as a stop",
+                                    throttle_duration_sec=1.0)
+            command = STOP
+        if self.lockstep:
+            if self.stamped_cmd and to_ns(msg.header.stamp) != self._stamp_ns:
+                return  # a command for an earlier step
+            if self._fresh_command:
+                return  # this step already has its command
+            self._command = command
+            self._fresh_command = True
+            self._advance()
+        else:
+            self._command = command
+            self._command_ns = self.get_clock().now().nanoseconds
+
+    def _on_tick(self) -> None:
+        now = self.get_clock().now().nanoseconds
+        if self.episode is None:
+            if self.world.state is not None:  # like a base at rest, keep publishing odometry
+                self._publish_state(self.world.state, now)
+            return
+        if self._command_ns is None or now - self._command_ns > self.cmd_timeout_ns:
+            self._command = STOP
+        self._step(self._command, now)
+
+    def _on_lockstep_timeout(self) -> None:
+        if self.episode is not None and not self._fresh_command:
+            self.get_logger().warning(
+                f"no command for step at t={self._stamp_ns / 1e9:.3f} s after "
+                f"{self.lockstep_timeout} s: holding the last command")
+            self._fresh_command = True
+            self._advance()
+
+    def _advance(self) -> None:
+        self._watchdog.cancel()
+        self._time_ns += self.dt_ns
+        self._step(self._command, self._time_ns)
+
+    def _step(self, command: Command, stamp_ns: int) -> None:
+        state, outcome = self.world.step(command)
+        self._publish_state(state, stamp_ns)
+        if outcome is not Outcome.NONE:
+            self._end(outcome)
+        elif self.lockstep:
+            self._await_command()
+
+    def _await_command(self) -> None:
+        self._fresh_command = False
+        self._watchdog.reset()
+
+    # Episodes -----------------------------------------------------------------------------
+
+    def _on_reset(self, request: Reset.Request, response: Reset.Response) -> Reset.Response:
+        try:
+            initial = self._initial_condition(request)
+            self.world.check(initial)
+        except (initial_conditions.InitialConditionsError, InvalidInitialCondition) as error:
+            response.success, response.message = False, str(error)
+            return response
+        if self.episode is not None:
+            self._end(Outcome.ABORTED)
+        if self.lockstep:
+            self._time_ns += self.reset_gap_ns
+        start_ns = self.now_ns()
+        state = self.world.reset(initial)
+        self.episode = RunningEpisode(self._next_episode_id, request.phase, initial, start_ns)
+        self._next_episode_id += 1
+        self._command, self._command_ns = STOP, None
+        self.episode_publisher.publish(self._event(EpisodeEvent.START, Outcome.NONE))
+        self._publish_state(state, start_ns)
+        if self.lockstep:
+            self._await_command()
+        response.success = True
+        response.message = f"episode {self.episode.episode_id} started"
+        response.episode_id = self.episode.episode_id
+        response.initial_condition = initial_condition_msg(initial)
+        response.start_stamp = to_time(start_ns)
+        return response
+
+    def _initial_condition(self, request: Reset.Request) -> InitialCondition:
+        if request.phase not in PHASES:
+            raise InvalidInitialCondition(f"unknown phase {request.phase!r}; phases are {', '.join(PHASES)}")
+        if request.set:
+            return initial_conditions.lookup(self.sets, request.set, request.index)
+        return initial_condition_from_msg(request.initial_condition)
+
+    def _end(self, outcome: Outcome) -> None:
+        self.episode_publisher.publish(self._event(EpisodeEvent.END, outcome))
+        self.get_logger().info(f"episode {self.episode.episode_id} ({self.episode.phase}): "
+                               f"{outcome.name.lower()} after {self.world.state.step} steps")
+        self.episode = None
+        if self.lockstep:
+            self._watchdog.cancel()
+
+    def _event(self, event: int, outcome: Outcome) -> EpisodeEvent:
+        episode = self.episode
+        msg = EpisodeEvent()
+        msg.event = event
+        msg.episode_id = episode.episode_id
+        msg.phase = episode.phase
+        msg.initial_condition = initial_condition_msg(episode.initial)
+        msg.outcome = int(outcome)
+        msg.start_stamp = to_time(episode.start_ns)
+        if event == EpisodeEvent.END:
+            msg.end_stamp = to_time(self._stamp_ns)
+            msg.steps = self.world.state.step
+        return msg
+
+    def _publish_state(self, state: WorldState, stamp_ns: int) -> None:
+        self._stamp_ns = stamp_ns
+        if self.lockstep:
+            self._publish_clock()
+        self.odom_publisher.publish(odometry_msg(state, stamp_ns, self.odom_frame, self.base_frame))
+        self.ball_publisher.publish(ball_msg(state, stamp_ns, self.odom_frame))
+
+    def _publish_clock(self) -> None:
+        self.clock_publisher.publish(Clock(clock=to_time(self._time_ns)))
+
+
+def main(args: list[str] | None = None) -> None:
+    spin(SimulatorNode, args)
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,30 @@
+"""The teacher node: the rule-based demonstrator of teacher.py driving the base.
+
+A ControllerNode (lfd_learner/controller_node.py: inputs, episodes, safety) whose policy is the
+teacher's rules. It drives in the phases in drive_phases (train: demonstrations the learner
+records; teacher: the teacher's own evaluation). Any other source of commands on cmd_vel, such
+as a person with a teleop, can demonstrate instead of it.
+"""
+
+from __future__ import annotations
+
+from lfd_learner.controller_node import ControllerNode, spin
+
+from lfd_sim.teacher import TeacherPolicy, TeacherRules
+
+
+class TeacherNode(ControllerNode):
+    def __init__(self) -> None:
+        super().__init__("teacher", drive_phases=["train", "teacher"], record_phases=[])
+        defaults = TeacherRules()
+        rules = TeacherRules(**{name: self.declare_parameter(name, getattr(defaults, name)).value
+                                for name in TeacherRules.__dataclass_fields__})
+        self.controller.policy = TeacherPolicy(rules, self.limits, self.dt)
+
+
+def main(args: list[str] | None = None) -> None:
+    spin(TeacherNode, args)
+
+
+if __name__ == "__main__":
+    main()
