@@ -1,0 +1,1 @@
+"""rosbag2-compatible (Jazzy, MCAP) recording, offline reading and replay."""

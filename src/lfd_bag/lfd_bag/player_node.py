@@ -1,0 +1,165 @@
+"""The player node: replays a bag onto its topics, like ``ros2 bag play``, then exits.
+
+Parameters:
+    bag (string): The bag directory or ``.mcap`` file (required).
+    rate (double): 1.0 (default) replays at the recorded speed, 2.0 twice as fast; 0 publishes
+        as fast as possible.
+    topics (string[]): The topics to replay; empty (default) replays all.
+    clock (bool): Publish /clock (rosgraph_msgs/Clock, best effort like rosbag2's) for nodes on
+        sim time: each message's recorded log time before the message, and the bag's start time
+        while waiting for subscribers. A recorded /clock topic is then not replayed. Default false.
+    wait_for_subscribers (int): Before playing, wait until every replayed topic has this many
+        subscribers (default 0: start at once).
+    wait_timeout (double): Seconds to wait for them before giving up with an error (default 10).
+    queue_depth (int): Publisher queue depth, KEEP_LAST (default 1000), so that a reliable
+        subscriber that falls behind for a moment does not lose messages.
+
+Each topic is offered the QoS its recorded publishers offered (rosbag2's rule: their common
+profile, else the default). Messages are published as recorded, CDR, in log-time order; before
+exiting the player waits until reliable subscribers have acknowledged everything.
+"""
+
+from __future__ import annotations
+
+import itertools
+import time
+from pathlib import Path
+
+import rclpy
+from rclpy.duration import Duration
+from rclpy.node import Node
+from rclpy.parameter import Parameter
+from rclpy.publisher import Publisher
+from rclpy.qos import QoSProfile, ReliabilityPolicy
+from rclpy.time import Time
+from rosgraph_msgs.msg import Clock
+
+from lfd_bag.bag_reader import BagReadError, message_type, read_raw, read_topics
+from lfd_bag.qos import publisher_qos
+
+CLOCK_TOPIC = "/clock"
+_CLOCK_QOS = QoSProfile(depth=1, reliability=ReliabilityPolicy.BEST_EFFORT)
+_SLEEP_SLICE_S = 0.05  # longest sleep before looking whether the node was shut down
+_ACK_TIMEOUT = Duration(seconds=5)
+
+
+class PlayerError(RuntimeError):
+    """The bag cannot be replayed, or its subscribers did not appear."""
+
+
+class Player(Node):
+    """Replays one bag; `play` returns when it is done or the node is shut down."""
+
+    def __init__(self) -> None:
+        super().__init__("player")
+        bag = self.declare_parameter("bag", "").value
+        self._rate = self.declare_parameter("rate", 1.0).value
+        wanted = set(self.declare_parameter("topics", Parameter.Type.STRING_ARRAY).value or ())
+        clock = self.declare_parameter("clock", False).value
+        self._subscribers = self.declare_parameter("wait_for_subscribers", 0).value
+        self._wait_timeout = self.declare_parameter("wait_timeout", 10.0).value
+        depth = self.declare_parameter("queue_depth", 1000).value
+        if not bag:
+            raise PlayerError("parameter bag (the bag to replay) is not set")
+        self._bag = Path(bag)
+        if self._rate < 0:
+            raise PlayerError(f"rate must be 0 (as fast as possible) or more, not {self._rate}")
+
+        self._topic_publishers: dict[str, Publisher] = {}
+        for topic in read_topics(self._bag):
+            if wanted and topic.name not in wanted:
+                continue
+            if clock and topic.name == CLOCK_TOPIC:
+                self.get_logger().info(f"not replaying the recorded {CLOCK_TOPIC}: clock is set")
+                continue
+            qos = publisher_qos(topic.offered_qos_profiles, depth)
+            self._topic_publishers[topic.name] = self.create_publisher(
+                message_type(topic.type_name), topic.name, qos
+            )
+        if missing := wanted - set(self._topic_publishers):
+            raise PlayerError(f"{self._bag} has no topics {sorted(missing)}")
+        self._clock_publisher = (
+            self.create_publisher(Clock, CLOCK_TOPIC, _CLOCK_QOS) if clock else None
+        )
+
+    def play(self) -> int:
+        """Replay the bag; the number of messages published.
+
+        Raises:
+            PlayerError: the subscribers did not appear in time.
+        """
+        messages = read_raw(self._bag, list(self._topic_publishers))
+        first = next(messages, None)
+        if first is None:
+            self.get_logger().info(f"{self._bag} has no messages to replay")
+            return 0
+        self._wait_for_subscribers(first.log_time_ns)
+        self.get_logger().info(f"playing {self._bag} at rate {self._rate or 'unlimited'}")
+        published = 0
+        start_wall = time.monotonic()
+        for message in itertools.chain([first], messages):
+            if self._rate > 0:
+                due = start_wall + (message.log_time_ns - first.log_time_ns) / 1e9 / self._rate
+                if not self._sleep_until(due):
+                    break
+            if not self.context.ok():
+                break
+            self._publish_clock(message.log_time_ns)
+            self._topic_publishers[message.topic].publish(message.data)
+            published += 1
+        if self.context.ok():
+            for publisher in self._topic_publishers.values():
+                publisher.wait_for_all_acked(_ACK_TIMEOUT)
+        self.get_logger().info(f"published {published} messages from {self._bag}")
+        return published
+
+    def _publish_clock(self, nanoseconds: int) -> None:
+        if self._clock_publisher is not None:
+            self._clock_publisher.publish(Clock(clock=Time(nanoseconds=nanoseconds).to_msg()))
+
+    def _wait_for_subscribers(self, start_ns: int) -> None:
+        """Wait for the subscribers; meanwhile /clock (if published) shows the bag's start time,
+        for subscribers on sim time that wait for a clock first, like a recorder."""
+        deadline = time.monotonic() + self._wait_timeout
+        while self.context.ok():
+            counts = {
+                topic: p.get_subscription_count() for topic, p in self._topic_publishers.items()
+            }
+            waiting = {topic: count for topic, count in counts.items() if count < self._subscribers}
+            if not waiting:
+                return
+            if time.monotonic() > deadline:
+                raise PlayerError(
+                    f"after {self._wait_timeout} s, topics have fewer than {self._subscribers} "
+                    f"subscribers: {waiting}"
+                )
+            self._publish_clock(start_ns)
+            time.sleep(_SLEEP_SLICE_S)
+
+    def _sleep_until(self, due: float) -> bool:
+        """Sleep until the monotonic time `due`; False if the node was shut down meanwhile."""
+        while (remaining := due - time.monotonic()) > 0:
+            if not self.context.ok():
+                return False
+            time.sleep(min(remaining, _SLEEP_SLICE_S))
+        return True
+
+
+def main(args: list[str] | None = None) -> None:
+    rclpy.init(args=args)
+    player = None
+    try:
+        player = Player()
+        player.play()
+    except (PlayerError, BagReadError) as error:
+        raise SystemExit(f"player: {error}") from None
+    except KeyboardInterrupt:
+        pass
+    finally:
+        if player is not None:
+            player.destroy_node()
+        rclpy.try_shutdown()
+
+
+if __name__ == "__main__":
+    main()

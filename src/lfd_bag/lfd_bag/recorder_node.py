@@ -1,0 +1,197 @@
+"""The recorder node: records topics of the graph to a rosbag2 bag, like ``ros2 bag record``.
+
+Parameters:
+    output (string): The bag directory; default ``lfd_<YYYY_MM_DD-HH_MM_SS>``. An existing path
+        is refused.
+    topics (string[]): Absolute names of the topics to record; empty (default) records every
+        topic that is not hidden.
+    discovery_period (double): Seconds between looks for new topics (default 0.2).
+    flush_period (double): Seconds between flushes to disk (default 0.5): what a SIGKILL loses.
+    queue_depth (int): Subscription queue depth, KEEP_LAST (default 1000).
+    compression (string): MCAP chunk compression, ``none`` (default) or ``zstd``.
+    chunk_size (int): Message bytes per MCAP chunk (default rosbag2's, 768 KiB).
+
+A topic is subscribed once it has a publisher, as rosbag2 does it: reliable if every publisher
+offers reliable, transient local if every publisher offers it, otherwise best effort and
+volatile. The publishers' offered QoS profiles and type hash go into the bag.
+
+Times: ``log_time`` is the node's clock when the recorder takes the message (sim time with
+use_sim_time, like rosbag2, which then waits for /clock to start as this node does). Without
+sim time rosbag2 takes the middleware's reception time instead; the take time differs from it
+by the queueing delay only, and keeps log times in file order, which readers of a killed
+recorder's (unindexed) bag need. ``publish_time`` is the publisher's source timestamp.
+"""
+
+from __future__ import annotations
+
+import signal
+import time
+from collections.abc import Callable
+from pathlib import Path
+from typing import Any
+
+import rclpy
+from rclpy.executors import ExternalShutdownException
+from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
+from rclpy.node import Node
+from rclpy.parameter import Parameter
+from rclpy.subscription import Subscription
+from rclpy.topic_endpoint_info import TopicEndpointInfo
+from rclpy.topic_or_service_is_hidden import topic_or_service_is_hidden
+
+from lfd_bag.bag_reader import BagReadError, message_type
+from lfd_bag.bag_writer import DEFAULT_CHUNK_SIZE, BagError, BagWriter
+from lfd_bag.qos import bag_profile, subscription_qos
+from lfd_bag.schema import SchemaError, type_hash
+
+
+class _TopicRecorder:
+    """The callback of one topic's subscription: writes each message it takes to the bag.
+
+    The executor hands over one message per wake-up, which alone drops messages above about
+    2 kHz; so each callback also takes what else is queued (at most one queue's worth, to let
+    the other topics have their turn).
+    """
+
+    def __init__(
+        self,
+        now_ns: Callable[[], int],
+        writer: BagWriter,
+        topic: str,
+        msg_type: type,
+        depth: int,
+    ) -> None:
+        self._now_ns = now_ns
+        self._writer = writer
+        self._topic = topic
+        self._msg_type = msg_type
+        self._depth = depth
+        self.subscription: Subscription | None = None
+
+    def __call__(self, data: bytes, info: dict[str, Any]) -> None:
+        self._write(data, info)
+        assert self.subscription is not None
+        with self.subscription.handle:
+            for _ in range(self._depth - 1):
+                taken = self.subscription.handle.take_message(self._msg_type, True)
+                if taken is None:
+                    return
+                self._write(*taken)
+
+    def _write(self, data: bytes, info: dict[str, Any]) -> None:
+        log_time = self._now_ns()
+        self._writer.write(self._topic, data, log_time, info["source_timestamp"] or log_time)
+
+
+class Recorder(Node):
+    """Records the graph's topics to a bag until it is shut down."""
+
+    def __init__(self) -> None:
+        super().__init__("recorder")
+        output = self.declare_parameter("output", "").value or time.strftime(
+            "lfd_%Y_%m_%d-%H_%M_%S"
+        )
+        self._wanted = set(
+            self.declare_parameter("topics", Parameter.Type.STRING_ARRAY).value or ()
+        )
+        discovery_period = self.declare_parameter("discovery_period", 0.2).value
+        flush_period = self.declare_parameter("flush_period", 0.5).value
+        self._depth = self.declare_parameter("queue_depth", 1000).value
+        compression = self.declare_parameter("compression", "none").value
+        chunk_size = self.declare_parameter("chunk_size", DEFAULT_CHUNK_SIZE).value
+        self._use_sim_time = self.get_parameter("use_sim_time").value
+        # The node's clock. Without sim time that is the system clock, which time.time_ns reads
+        # in well under a microsecond; rclpy's Clock.now() takes about 13 us per message.
+        self._now_ns = (
+            (lambda: self.get_clock().now().nanoseconds) if self._use_sim_time else time.time_ns
+        )
+
+        self._writer = BagWriter(Path(output), compression=compression, chunk_size=chunk_size)
+        self._recorded: set[str] = set()
+        self._skipped: set[str] = set()
+        self.create_timer(discovery_period, self._discover)
+        self.create_timer(flush_period, self._writer.flush)
+        wanted = sorted(self._wanted) if self._wanted else "all topics"
+        self.get_logger().info(f"recording {wanted} to {self._writer.path}")
+
+    def close(self) -> None:
+        """Finish the bag (summary, indexes, final metadata.yaml), once the node is destroyed."""
+        self._writer.close()
+        self.get_logger().info(
+            f"wrote {self._writer.message_count} messages on {len(self._recorded)} topics "
+            f"to {self._writer.path}"
+        )
+
+    def _discover(self) -> None:
+        if self._use_sim_time and self.get_clock().now().nanoseconds == 0:
+            return  # no /clock yet: every log time would be 0
+        for topic, types in self.get_topic_names_and_types():
+            if topic in self._recorded or topic in self._skipped:
+                continue
+            if self._wanted and topic not in self._wanted:
+                continue
+            if not self._wanted and topic_or_service_is_hidden(topic):
+                continue
+            publishers = self.get_publishers_info_by_topic(topic)
+            if not publishers:
+                continue  # the subscription's QoS is matched to the publishers: wait for one
+            if len(types) != 1:
+                self._skip(topic, f"it has more than one type: {types}")
+                continue
+            try:
+                self._subscribe(topic, types[0], publishers)
+            except (BagReadError, SchemaError) as error:
+                self._skip(topic, str(error))
+
+    def _subscribe(self, topic: str, type_name: str, publishers: list[TopicEndpointInfo]) -> None:
+        msg_type = message_type(type_name)
+        hashes = {str(p.topic_type_hash) for p in publishers} - {"INVALID"}
+        publisher_hash = hashes.pop() if len(hashes) == 1 else None
+        if publisher_hash not in (None, type_hash(type_name)):
+            self.get_logger().warning(
+                f"{topic}: the publishers' {type_name} ({publisher_hash}) differs from the "
+                "installed one, whose definition the bag stores"
+            )
+        self._writer.add_topic(
+            topic, type_name, [bag_profile(p.qos_profile) for p in publishers], publisher_hash
+        )
+        callback = _TopicRecorder(self._now_ns, self._writer, topic, msg_type, self._depth)
+        qos = subscription_qos(publishers, self._depth)
+        callback.subscription = self.create_subscription(msg_type, topic, callback, qos, raw=True)
+        self._recorded.add(topic)
+        self.get_logger().info(
+            f"recording {topic} ({type_name}, {qos.reliability.name}, {qos.durability.name})"
+        )
+
+    def _skip(self, topic: str, reason: str) -> None:
+        self._skipped.add(topic)
+        self.get_logger().error(f"not recording {topic}: {reason}")
+
+
+def main(args: list[str] | None = None) -> None:
+    # rclpy's handlers end the spin on SIGINT and SIGTERM and then call the handler found at
+    # rclpy.init. Replacing Python's KeyboardInterrupt there means no message is half-written.
+    signal.signal(signal.SIGINT, lambda signum, frame: None)
+    rclpy.init(args=args)
+    try:
+        recorder = Recorder()
+    except BagError as error:
+        rclpy.try_shutdown()
+        raise SystemExit(f"recorder: {error}") from None
+    try:
+        rclpy.spin(recorder)
+    except ExternalShutdownException:
+        pass
+    except _rclpy.RCLError:
+        # A shutdown between rclpy.spin's check of the context and the executor's wait set ends
+        # in this error instead.
+        if recorder.context.ok():
+            raise
+    finally:
+        recorder.destroy_node()  # no more messages, and no log to /rosout after a shutdown
+        recorder.close()
+        rclpy.try_shutdown()
+
+
+if __name__ == "__main__":
+    main()
