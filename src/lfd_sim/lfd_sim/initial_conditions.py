@@ -126,23 +126,29 @@ def load(path: Path) -> dict[str, list[InitialCondition]]:
         InitialConditionsError: the file is missing or malformed.
     """
     try:
-        lines = [line for line in Path(path).read_text().splitlines() if not line.startswith("#")]
+        # (line number in the file, line) of the lines that are not comments, so that errors
+        # name the file's own line numbers.
+        lines = [(number, line) for number, line in enumerate(Path(path).read_text().splitlines(), 1)
+                 if not line.startswith("#")]
     except OSError as error:
         raise InitialConditionsError(f"{path}: cannot read initial conditions: {error}") from None
     sets: dict[str, list[InitialCondition]] = {name: [] for name in SET_NAMES}
-    reader = csv.DictReader(lines)
+    reader = csv.DictReader(line for _, line in lines)
     if tuple(reader.fieldnames or ()) != _COLUMNS:
         raise InitialConditionsError(f"{path}: columns {reader.fieldnames}, expected {list(_COLUMNS)}")
     for row in reader:
+        where = f"{path}: line {lines[reader.line_num - 1][0]}"
+        if None in row or None in row.values():  # more or fewer fields than columns
+            raise InitialConditionsError(f"{where}: expected {len(_COLUMNS)} fields")
         try:
             condition = InitialCondition(
                 **{key: float(row[key]) for key in _COLUMNS if key not in ("set", "index")},
                 set=row["set"], index=int(row["index"]))
-        except (TypeError, ValueError) as error:
-            raise InitialConditionsError(f"{path}: line {reader.line_num}: {error}") from None
+        except ValueError as error:
+            raise InitialConditionsError(f"{where}: {error}") from None
         if condition.set not in sets or condition.index != len(sets[condition.set]):
             raise InitialConditionsError(
-                f"{path}: line {reader.line_num}: unexpected set/index {condition.set}/{condition.index}")
+                f"{where}: unexpected set/index {condition.set}/{condition.index}")
         sets[condition.set].append(condition)
     return sets
 

@@ -24,6 +24,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 from pathlib import Path
 
+from builtin_interfaces.msg import Time
 from geometry_msgs.msg import PoseStamped, Twist, TwistStamped
 from lfd_learner.command import STOP, Command
 from lfd_learner.controller_node import EPISODE_QOS, INPUT_QOS, spin
@@ -69,28 +70,36 @@ def initial_condition_from_msg(msg: InitialConditionMsg) -> InitialCondition:
                             msg.robot_y, msg.robot_theta, msg.set, msg.index)
 
 
-def odometry_msg(state: WorldState, stamp_ns: int, odom_frame: str, base_frame: str) -> Odometry:
-    msg = Odometry()
-    msg.header.stamp = to_time(stamp_ns)
-    msg.header.frame_id = odom_frame
-    msg.child_frame_id = base_frame
-    msg.pose.pose.position.x = state.robot.x
-    msg.pose.pose.position.y = state.robot.y
-    o = msg.pose.pose.orientation
-    o.x, o.y, o.z, o.w = quaternion_from_yaw(state.robot.theta)
-    msg.twist.twist.linear.x = state.robot.v
-    msg.twist.twist.angular.z = state.robot.omega
-    return msg
+def set_time(stamp: Time, ns: int) -> None:
+    stamp.sec, stamp.nanosec = divmod(ns, 1_000_000_000)
 
 
-def ball_msg(state: WorldState, stamp_ns: int, odom_frame: str) -> PoseStamped:
-    msg = PoseStamped()
-    msg.header.stamp = to_time(stamp_ns)
-    msg.header.frame_id = odom_frame
-    msg.pose.position.x = state.ball.x
-    msg.pose.position.y = state.ball.y
-    msg.pose.orientation.w = 1.0
-    return msg
+class StateMessages:
+    """The messages of a published state (odometry, ball, clock), allocated once and refilled at
+    every step. Generated message classes are slow to build in Python: building these three
+    anew took about 50 us a step, a tenth of the simulator's CPU time per lockstep step
+    (bench/bench_sim.py). rclpy serializes a message as it publishes it, so refilling is safe."""
+
+    def __init__(self, odom_frame: str, base_frame: str) -> None:
+        self.odometry = Odometry()
+        self.odometry.header.frame_id = odom_frame  # REP-105: odom -> base_link
+        self.odometry.child_frame_id = base_frame
+        self.ball = PoseStamped()
+        self.ball.header.frame_id = odom_frame
+        self.ball.pose.orientation.w = 1.0
+        self.clock = Clock()
+
+    def fill(self, state: WorldState, stamp_ns: int) -> None:
+        """Odometry (the twist in base_link) and ball of this state, stamped stamp_ns."""
+        set_time(self.odometry.header.stamp, stamp_ns)
+        pose = self.odometry.pose.pose
+        pose.position.x, pose.position.y = state.robot.x, state.robot.y
+        o = pose.orientation
+        o.x, o.y, o.z, o.w = quaternion_from_yaw(state.robot.theta)
+        twist = self.odometry.twist.twist
+        twist.linear.x, twist.angular.z = state.robot.v, state.robot.omega
+        set_time(self.ball.header.stamp, stamp_ns)
+        self.ball.pose.position.x, self.ball.pose.position.y = state.ball.x, state.ball.y
 
 
 class SimulatorNode(Node):
@@ -111,8 +120,9 @@ class SimulatorNode(Node):
         self.cmd_timeout_ns = round(self.declare_parameter("cmd_timeout", 0.5).value * 1e9)
         self.stamped_cmd = self.declare_parameter("stamped_cmd", False).value
         self.reset_gap_ns = round(self.declare_parameter("reset_gap", 1.0).value * 1e9)
-        self.odom_frame = self.declare_parameter("odom_frame", "odom").value
-        self.base_frame = self.declare_parameter("base_frame", "base_link").value
+        odom_frame = self.declare_parameter("odom_frame", "odom").value
+        base_frame = self.declare_parameter("base_frame", "base_link").value
+        self._messages = StateMessages(odom_frame, base_frame)
 
         self.episode: RunningEpisode | None = None
         self._next_episode_id = 1
@@ -146,22 +156,26 @@ class SimulatorNode(Node):
             self.get_logger().warning("no episode is running: command ignored (call ~/reset)",
                                       throttle_duration_sec=5.0)
             return
-        command = command_from_twist(msg)
-        if not command.is_finite():
-            self.get_logger().error(f"command {command} is not finite: taken as a stop",
-                                    throttle_duration_sec=1.0)
-            command = STOP
         if self.lockstep:
             if self.stamped_cmd and to_ns(msg.header.stamp) != self._stamp_ns:
-                return  # a command for an earlier step
+                return  # a command for another step than the current one
             if self._fresh_command:
                 return  # this step already has its command
-            self._command = command
+            self._command = self._checked(command_from_twist(msg))
             self._fresh_command = True
             self._advance()
         else:
-            self._command = command
+            self._command = self._checked(command_from_twist(msg))
             self._command_ns = self.get_clock().now().nanoseconds
+
+    def _checked(self, command: Command) -> Command:
+        """The command to take: a stop in place of one that is not finite (checked only for
+        commands that are taken, so that the log names no ignored one)."""
+        if command.is_finite():
+            return command
+        self.get_logger().error(f"command {command} is not finite: taken as a stop",
+                                throttle_duration_sec=1.0)
+        return STOP
 
     def _on_tick(self) -> None:
         now = self.get_clock().now().nanoseconds
@@ -260,11 +274,13 @@ class SimulatorNode(Node):
         self._stamp_ns = stamp_ns
         if self.lockstep:
             self._publish_clock()
-        self.odom_publisher.publish(odometry_msg(state, stamp_ns, self.odom_frame, self.base_frame))
-        self.ball_publisher.publish(ball_msg(state, stamp_ns, self.odom_frame))
+        self._messages.fill(state, stamp_ns)
+        self.odom_publisher.publish(self._messages.odometry)
+        self.ball_publisher.publish(self._messages.ball)
 
     def _publish_clock(self) -> None:
-        self.clock_publisher.publish(Clock(clock=to_time(self._time_ns)))
+        set_time(self._messages.clock.clock, self._time_ns)
+        self.clock_publisher.publish(self._messages.clock)
 
 
 def main(args: list[str] | None = None) -> None:

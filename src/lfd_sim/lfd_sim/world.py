@@ -22,6 +22,8 @@ from dataclasses import dataclass
 from enum import IntEnum
 
 from lfd_learner.command import Command, Limits
+from lfd_learner.geometry import Pose2D, quaternion_from_yaw, wrap_angle, yaw_from_quaternion
+from lfd_learner.inputs import Inputs
 
 from lfd_sim.dynamics import BallState, RobotState, step_ball, step_robot
 
@@ -121,6 +123,13 @@ class WorldState:
         return math.hypot(self.ball.x - self.robot.x, self.ball.y - self.robot.y)
 
 
+def measured_inputs(state: WorldState, stamp_ns: int) -> Inputs:
+    """What a controller receives of this state through the simulator's messages: the heading
+    passes through the odometry's quaternion, positions pass unchanged."""
+    yaw = yaw_from_quaternion(*quaternion_from_yaw(state.robot.theta))
+    return Inputs(stamp_ns, Pose2D(state.robot.x, state.robot.y, yaw), state.ball.x, state.ball.y)
+
+
 class InvalidInitialCondition(ValueError):
     """An initial condition the world cannot start from."""
 
@@ -162,16 +171,23 @@ class World:
         if not (bounds.contains(initial.ball_x, initial.ball_y)
                 and bounds.contains(initial.robot_x, initial.robot_y)):
             raise InvalidInitialCondition(f"initial condition is out of bounds {bounds}: {initial}")
+        distance = math.hypot(initial.ball_x - initial.robot_x, initial.ball_y - initial.robot_y)
+        if distance < self.config.success_distance:
+            # An episode that is won before it starts (e.g. a Reset with an all-zero condition).
+            raise InvalidInitialCondition(
+                f"ball starts {distance:.3f} m from the robot, within the success distance "
+                f"{self.config.success_distance} m: {initial}")
 
     def reset(self, initial: InitialCondition) -> WorldState:
         """Start an episode.
 
         Raises:
-            InvalidInitialCondition: not finite, ball too fast, or out of bounds.
+            InvalidInitialCondition: not finite, ball too fast, out of bounds, or the ball
+                already within the success distance.
         """
         self.check(initial)
         self._state = WorldState(
-            RobotState(initial.robot_x, initial.robot_y, initial.robot_theta, 0.0, 0.0),
+            RobotState(initial.robot_x, initial.robot_y, wrap_angle(initial.robot_theta), 0.0, 0.0),
             BallState(initial.ball_x, initial.ball_y, initial.ball_vx, initial.ball_vy),
             0,
         )
