@@ -13,6 +13,10 @@
     omega_max: 3.0      # rad/s
     v_dot_max: 3.0      # m/s^2
     omega_dot_max: 7.0  # rad/s^2
+    # geometry_msgs/TwistStamped on cmd_vel instead of Twist, for every node (ros2_control's
+    # diff_drive_controller takes TwistStamped in Jazzy). The experiment sets it true: the
+    # stamp tells which step a command answers, which makes lockstep runs deterministic.
+    stamped_cmd: false
 
 simulator:
   ros__parameters:
@@ -42,9 +46,6 @@ simulator:
     # Like a base driver's watchdog: the command is dropped (the robot stops) when no new one
     # has arrived for this long (s of the node's clock).
     cmd_timeout: 0.5
-    # geometry_msgs/TwistStamped on cmd_vel instead of Twist (ros2_control's diff_drive_controller
-    # in Jazzy takes TwistStamped).
-    stamped_cmd: false
     # Sim time (s) that passes between one episode's end and the next one's start, so that no
     # node can mistake the new episode's first step for the continuation of the last one.
     reset_gap: 1.0
@@ -53,8 +54,80 @@ simulator:
 
 teacher:
   ros__parameters:
+    # train: demonstrations for the learner; teacher: the teacher's own evaluation.
+    drive_phases: [train, teacher]
     # The demonstrator's rules (lfd_sim/teacher.py); chosen by hand, not tuned to the paper.
     k_phi: 3.0       # rad/s per rad of ball bearing
     k_phi_dot: 1.0   # s: rad/s per rad/s of bearing drift
     phi_drive: 1.2   # rad: beyond this bearing, turn in place
     d_slow: 0.5      # m: slow down within this distance of the ball
+
+learner:
+  ros__parameters:
+    # Where M is kept; loaded at start, saved after every demonstration and critique.
+    memory_file: ~/.ros/lfd/memory.npz
+    # grouped: section 5.1's two lookups, (phi, phi_dot, theta_dot) -> delta omega_cmd and
+    # (d, d_dot, dr_dot) -> delta v_cmd. joint: one lookup over all six for both.
+    lookup: grouped
+    # Eq. 3: m += min(cap, kappa / D) for the datapoint used at a bad step (section 5.4).
+    kappa: 0.1
+    cap: 1.0
+    drive_phases: [critique, test]
+    record_phases: [train]
+    # Executions whose traces are kept for critique.
+    traces_kept: 500
+    # s of wall time to wait, after a demonstration's end, for commands still under way;
+    # with stamped commands the demonstration is complete as soon as every step has its own.
+    demonstration_grace: 1.0
+
+critic:
+  ros__parameters:
+    # Episodes the critic keeps for critique, the most recent ones (the learner keeps the
+    # decision traces of its last 500 drives, traces_kept, so older ones could not be applied).
+    max_episodes: 500
+    # Phases the learner drives: an episode of these is complete (can be critiqued) only with
+    # the learner's decision for every step.
+    decision_phases: [critique, test]
+    # Depth of the odom, ball and lfd/decision subscriptions (reliable): a backlog of this many
+    # messages per topic is held while the critic is busy. Fast DDS keeps at most 5000 samples
+    # per reader by default, so a deeper queue buys nothing.
+    queue_depth: 5000
+    # The learner's service that applies per-step labels to its memory (paper Eq. 3).
+    learner_service: /learner/apply_critique
+    # Seconds to wait for the learner (its service to appear and its answer); a critique it did
+    # not answer in time is refused and not logged.
+    learner_timeout: 5.0
+    # Every accepted critique is appended here (JSON Lines, lfd_critic/critique_log.py).
+    critique_log: ~/.ros/lfd/critiques.jsonl
+
+# The automated critic's thresholds (lfd_critic/auto_critic.py explains each rule). No node has
+# this name: `teach auto` and the headless experiment read the section from this file.
+# Step counts are control steps (25 Hz: 0.04 s each).
+auto_critic:
+  ros__parameters:
+    # Section 4.2: the teacher flagged chunks of typically 20-30 points; a rule that finds an
+    # onset flags this many steps from it.
+    chunk_steps: 25
+    # Blame the decisions this many steps before where a problem shows: a command moves the
+    # robot only from the step after next (lfd_sim/dynamics.py).
+    lead_steps: 1
+    # Growing distance: at least this many consecutive steps of growth, by growth_min m in all,
+    # while the ball is still reachable.
+    growth_steps: 10
+    growth_min: 0.1
+    # Loop: the heading turns one way by this much (rad; 270 degrees: a direct interception
+    # turns at most about 180), widened while it turns faster than loop_turn_rate (rad/s).
+    loop_turn: 4.71238898038469
+    loop_turn_rate: 1.0
+    # Stall: neither driving (below stall_speed m/s) nor turning (below stall_turn_rate rad/s)
+    # for this many steps (about 0.5 s).
+    stall_steps: 13
+    stall_speed: 0.05
+    stall_turn_rate: 0.1
+    # Heading out of bounds: for bounds_steps consecutive steps, the robot would leave the bounds
+    # within bounds_horizon s at its speed, with the ball farther away than the bounds ahead.
+    bounds_horizon: 0.75
+    bounds_steps: 3
+    # The caller gives up on an initial condition after this many repeats (section 6.4: the
+    # teacher asked for 2.61 on average).
+    max_repeats: 5

@@ -1,0 +1,239 @@
+"""The critic node: records the episodes, and applies a teacher's critique of one to the learner
+(paper sections 4.2 and 6.2-6.4; the teacher is a person with `teach`, or the automated critic
+through the same service).
+
+Subscribes (reliable, deep queues, so that a lockstep run at hundreds of steps per second loses
+nothing): lfd/episode (transient local, as published), odom, ball and lfd/decision; the records
+are built as in episode.py.
+
+Serves:
+    ~/list_episodes  the most recent episodes (lfd_msgs/srv/ListEpisodes)
+    ~/get_episode    one complete episode: the paths (nav_msgs/Path), the decisions, the labels
+    ~/critique       labelled time ranges of an episode (lfd_msgs/srv/Critique), mapped onto its
+                     decision steps (ranges.py) and sent, as per-step labels, to the learner's
+                     apply_critique (parameter learner_service). The answer says what was
+                     applied. A critique the learner accepted is appended to the log (parameter
+                     critique_log, critique_log.py) and published on lfd/critique (reliable,
+                     transient local, depth 100) for recordings. A refused one (unknown or
+                     unfinished episode, bad ranges, no learner answering within
+                     learner_timeout, the learner refusing) changes nothing: not logged, not
+                     published, and the learner is not called unless the ranges were valid.
+
+Executors. The critique callback waits for the learner's answer. The node's own callbacks run
+on the events executor (lfd_learner.controller_node.spin), which drains messages about five
+times as fast as rclpy's MultiThreadedExecutor (bench/bench_critic.py: about 4600 against 800
+Odometry/s on this project's machines; the node takes in about 1100 steps/s, where a lockstep
+graph runs a few hundred). That executor runs async service callbacks not at all in Jazzy, and
+a blocking wait in a callback deadlocks a single-threaded executor that would also have to
+deliver the answer; so the learner client lives on a node of its own, spun by a
+SingleThreadedExecutor in a thread of its own, and the critique callback blocks on that answer
+(within learner_timeout) while that thread receives it. Other callbacks wait meanwhile; the
+deep queues hold their messages.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import threading
+import time
+from datetime import UTC, datetime
+from pathlib import Path
+
+from geometry_msgs.msg import PoseStamped
+from lfd_learner.controller_node import EPISODE_QOS, spin
+from lfd_learner.messages import ball_from_msg, odometry_from_msg, step_from_decision, to_time
+from nav_msgs.msg import Odometry
+from rcl_interfaces.msg import ParameterDescriptor, ParameterType
+from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
+from rclpy.node import Node
+from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
+
+from lfd_critic.critique_log import CritiqueEntry, CritiqueLog
+from lfd_critic.episode import DECISION_PHASES, EpisodeError, EpisodeStore
+from lfd_critic.messages import (
+    episode_event_msg,
+    episode_info_from_msg,
+    fill_get_episode,
+    range_from_msg,
+)
+from lfd_critic.ranges import CritiqueError, steps_in_ranges
+from lfd_msgs.msg import Critique as CritiqueMsg
+from lfd_msgs.msg import Decision, EpisodeEvent
+from lfd_msgs.srv import ApplyCritique, Critique, GetEpisode, ListEpisodes
+
+CRITIQUE_QOS = QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE,
+                          durability=DurabilityPolicy.TRANSIENT_LOCAL)
+
+
+class LearnerError(RuntimeError):
+    """The learner did not answer, or refused the critique."""
+
+
+class LearnerClient:
+    """A blocking call of the learner's apply_critique that is safe inside a callback: the
+    client is on a node of its own, spun in a thread of its own (module docstring)."""
+
+    def __init__(self, parent: Node, service: str) -> None:
+        self.node = Node(f"_{parent.get_name()}_learner_client", namespace=parent.get_namespace(),
+                         context=parent.context, use_global_arguments=False,
+                         start_parameter_services=False)
+        self.client = self.node.create_client(ApplyCritique, service)
+        self.executor = SingleThreadedExecutor(context=parent.context)
+        self.executor.add_node(self.node)
+        self._thread = threading.Thread(target=self._spin, name="learner_client", daemon=True)
+        self._thread.start()
+
+    def _spin(self) -> None:
+        with contextlib.suppress(ExternalShutdownException):
+            self.executor.spin()
+
+    def call(self, request: ApplyCritique.Request, timeout: float) -> ApplyCritique.Response:
+        """The learner's answer.
+
+        Raises:
+            LearnerError: no learner serves the service, or none answered within timeout s.
+        """
+        deadline = time.monotonic() + timeout
+        if not self.client.wait_for_service(timeout_sec=timeout):
+            raise LearnerError(f"no learner answers {self.client.srv_name} (waited {timeout:g} s): "
+                               "nothing was applied")
+        answered = threading.Event()
+        future = self.client.call_async(request)
+        future.add_done_callback(lambda _: answered.set())
+        if not answered.wait(max(0.0, deadline - time.monotonic())):
+            self.client.remove_pending_request(future)
+            raise LearnerError(f"the learner did not answer {self.client.srv_name} within {timeout:g} s: "
+                               "the critique was not logged, but the learner may still apply it "
+                               "(see lfd/memory)")
+        return future.result()
+
+    def close(self) -> None:
+        self.executor.shutdown()
+        self._thread.join()
+        self.node.destroy_node()
+
+
+class CriticNode(Node):
+    def __init__(self) -> None:
+        super().__init__("critic")
+        max_episodes = self.declare_parameter("max_episodes", 500).value
+        phases = self.declare_parameter("decision_phases", list(DECISION_PHASES),
+                                        ParameterDescriptor(type=ParameterType.PARAMETER_STRING_ARRAY)).value
+        depth = self.declare_parameter("queue_depth", 5000).value
+        learner_service = self.declare_parameter("learner_service", "/learner/apply_critique").value
+        self.learner_timeout = self.declare_parameter("learner_timeout", 5.0).value
+        log_path = Path(self.declare_parameter("critique_log", "~/.ros/lfd/critiques.jsonl").value)
+
+        self.store = EpisodeStore(max_episodes, phases)
+        self.log = CritiqueLog(log_path.expanduser())
+        self.frame_id = "odom"  # of the odometry, for the paths; updated as odometry arrives
+        inputs = QoSProfile(depth=depth, reliability=ReliabilityPolicy.RELIABLE)
+        self.create_subscription(EpisodeEvent, "lfd/episode", self._on_episode, EPISODE_QOS)
+        self.create_subscription(Odometry, "odom", self._on_odometry, inputs)
+        self.create_subscription(PoseStamped, "ball", self._on_ball, inputs)
+        self.create_subscription(Decision, "lfd/decision", self._on_decision, inputs)
+        self.critique_publisher = self.create_publisher(CritiqueMsg, "lfd/critique", CRITIQUE_QOS)
+        self.create_service(ListEpisodes, "~/list_episodes", self._on_list_episodes)
+        self.create_service(GetEpisode, "~/get_episode", self._on_get_episode)
+        self.create_service(Critique, "~/critique", self._on_critique)
+        self.learner = LearnerClient(self, learner_service)
+        self.get_logger().info(f"critiques go to {learner_service} and are logged to {self.log.path}")
+
+    def destroy_node(self) -> None:
+        self.learner.close()
+        super().destroy_node()
+
+    # Topics -------------------------------------------------------------------------------
+
+    def _on_episode(self, msg: EpisodeEvent) -> None:
+        info = episode_info_from_msg(msg)
+        if msg.event == EpisodeEvent.START:
+            self.store.start(info)
+        else:
+            self.store.end(info)
+
+    def _on_odometry(self, msg: Odometry) -> None:
+        self.frame_id = msg.header.frame_id
+        self.store.add_odometry(odometry_from_msg(msg))
+
+    def _on_ball(self, msg: PoseStamped) -> None:
+        self.store.add_ball(ball_from_msg(msg))
+
+    def _on_decision(self, msg: Decision) -> None:
+        self.store.add_decision(msg.episode_id, step_from_decision(msg), msg.memory_revision)
+
+    # Services -----------------------------------------------------------------------------
+
+    def _on_list_episodes(self, request: ListEpisodes.Request,
+                          response: ListEpisodes.Response) -> ListEpisodes.Response:
+        response.episodes = [episode_event_msg(info) for info in self.store.episodes(request.max_count)]
+        return response
+
+    def _on_get_episode(self, request: GetEpisode.Request,
+                        response: GetEpisode.Response) -> GetEpisode.Response:
+        episode_id = request.episode_id
+        try:
+            record = self.store.record(episode_id)
+        except EpisodeError as error:
+            response.success, response.message = False, str(error)
+            return response
+        store = self.store
+        fill_get_episode(response, store.info(episode_id), record, store.memory_revisions(episode_id),
+                         store.labels(episode_id), self.frame_id)
+        response.success, response.message = True, f"episode {episode_id}"
+        return response
+
+    def _on_critique(self, request: Critique.Request, response: Critique.Response) -> Critique.Response:
+        episode_id = request.episode_id
+        ranges = [range_from_msg(r) for r in request.ranges]
+        try:
+            steps, labels = steps_in_ranges(self.store.record(episode_id), ranges)
+            answer = self.learner.call(ApplyCritique.Request(episode_id=episode_id, steps=steps, g=labels),
+                                       self.learner_timeout)
+            if not answer.success:
+                raise LearnerError(f"the learner refused the critique: {answer.message}")
+        except (EpisodeError, CritiqueError, LearnerError) as error:
+            self.get_logger().warning(f"critique of episode {episode_id} refused: {error}")
+            response.success, response.message = False, str(error)
+            return response
+
+        self.store.set_labels(episode_id, steps, labels)
+        response.steps_bad = sum(g < 1.0 for g in labels)
+        response.steps_good = len(labels) - response.steps_bad
+        response.datapoints_updated = len(answer.datapoint)
+        response.memory_revision = answer.memory_revision
+        response.success = True
+        response.message = (f"episode {episode_id}: {response.steps_bad} steps bad, {response.steps_good} "
+                            f"good; {response.datapoints_updated} scaling factors raised; memory "
+                            f"revision {answer.memory_revision}")
+        entry = CritiqueEntry(datetime.now(UTC).isoformat(timespec="microseconds"), episode_id,
+                              request.source, tuple(ranges), tuple(steps), tuple(labels),
+                              answer.memory_revision, response.datapoints_updated)
+        try:
+            self.log.append(entry)
+        except OSError as error:
+            response.message += f"; NOT LOGGED: cannot write {self.log.path}: {error}"
+            self.get_logger().error(f"applied critique of episode {episode_id} not logged: {error}")
+        self.critique_publisher.publish(self._critique_msg(request, entry))
+        self.get_logger().info(f"{request.source or 'someone'} critiqued {response.message}")
+        return response
+
+    def _critique_msg(self, request: Critique.Request, entry: CritiqueEntry) -> CritiqueMsg:
+        msg = CritiqueMsg()
+        msg.header.stamp = to_time(self.get_clock().now().nanoseconds)
+        msg.episode_id = entry.episode_id
+        msg.source = entry.source
+        msg.ranges = list(request.ranges)
+        msg.steps = list(entry.steps)
+        msg.g = list(entry.labels)
+        msg.memory_revision = entry.memory_revision
+        msg.datapoints_updated = entry.datapoints_updated
+        return msg
+
+
+def main(args: list[str] | None = None) -> None:
+    spin(CriticNode, args)
+
+
+if __name__ == "__main__":
+    main()

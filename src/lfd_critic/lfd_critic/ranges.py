@@ -1,0 +1,89 @@
+"""Critique by time ranges: the teacher flags chunks of an execution good or bad (paper section
+4.2), as time ranges read off a drawing of the episode, and they are mapped onto the learner's
+decision steps, whose labels g the memory update (Eq. 3) takes.
+
+The edge rule. A range [start, end) is half-open, in seconds from the episode's start. Times
+are turned into integer nanoseconds by rounding, and compared as integers with the steps'
+stamps relative to the start: the step stamped t (the decision taken on the state at t) belongs
+to the range if start_ns <= t < end_ns. So a step exactly at a range's start is in it, a step
+exactly at its end is not, and adjacent ranges such as [0, 0.8) and [0.8, 1.9) share no step.
+The episode's last state (t = duration) has no decision: a range ending at the duration covers
+the last step, the one at duration - dt.
+
+A critique is refused (CritiqueError, nothing mapped) for: an empty list; a time or label that
+is NaN or infinite; a label outside [0, 1]; start >= end; a range outside [0, duration];
+overlapping ranges with different labels (with the same label they may overlap); a range that
+covers no step (this includes every range of an episode the learner did not drive).
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+from lfd_critic.episode import EpisodeRecord
+
+
+class CritiqueError(ValueError):
+    """A critique that cannot be applied; the message says why."""
+
+
+@dataclass(frozen=True)
+class CritiqueRange:
+    """A chunk [start, end) of an execution (s from the episode's start) with its label g:
+    0 bad, 1 good (the paper's binary critique), values in between grade it."""
+
+    start: float
+    end: float
+    g: float
+
+    def __str__(self) -> str:
+        return f"[{self.start:g}, {self.end:g}) g={self.g:g}"
+
+
+def to_ns(seconds: float) -> int:
+    return round(seconds * 1e9)
+
+
+def check_ranges(ranges: Sequence[CritiqueRange], duration_ns: int) -> None:
+    """Raises CritiqueError unless the ranges are a valid critique of an episode this long."""
+    if not ranges:
+        raise CritiqueError("no ranges to critique")
+    for r in ranges:
+        if not all(math.isfinite(value) for value in (r.start, r.end, r.g)):
+            raise CritiqueError(f"range {r}: times and label must be finite numbers")
+        if not 0.0 <= r.g <= 1.0:
+            raise CritiqueError(f"range {r}: label g must be in [0, 1] (0 bad, 1 good)")
+        if to_ns(r.start) >= to_ns(r.end):
+            raise CritiqueError(f"range {r}: start must be before end")
+        if to_ns(r.start) < 0 or to_ns(r.end) > duration_ns:
+            raise CritiqueError(f"range {r} is outside the episode, which lasts {duration_ns / 1e9:g} s")
+    for i, a in enumerate(ranges):
+        for b in ranges[i + 1:]:
+            overlap = to_ns(a.start) < to_ns(b.end) and to_ns(b.start) < to_ns(a.end)
+            if overlap and a.g != b.g:
+                raise CritiqueError(f"ranges {a} and {b} overlap with different labels")
+
+
+def steps_in_ranges(record: EpisodeRecord, ranges: Sequence[CritiqueRange]) -> tuple[list[int], list[float]]:
+    """The decision steps the ranges cover (by step index, in order) and the label of each.
+
+    Raises:
+        CritiqueError: the critique is invalid (module docstring).
+    """
+    check_ranges(ranges, record.end_ns - record.start_ns)
+    relative = [(step.stamp_ns - record.start_ns, step.index) for step in record.decisions]
+    labels: dict[int, float] = {}
+    for r in ranges:
+        start, end = to_ns(r.start), to_ns(r.end)
+        covered = [index for t, index in relative if start <= t < end]
+        if not covered:
+            if not relative:
+                raise CritiqueError(f"episode {record.episode_id} ({record.phase}) has no decisions of "
+                                    "the learner: there is nothing to critique")
+            times = ", ".join(f"{t / 1e9:g}" for t, _ in relative[:3])
+            raise CritiqueError(f"range {r} covers no step of the learner (its steps are at {times}, ... s)")
+        labels.update(dict.fromkeys(covered, float(r.g)))
+    steps = sorted(labels)
+    return steps, [labels[i] for i in steps]
