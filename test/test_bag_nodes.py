@@ -15,6 +15,7 @@ from typing import Any
 import pytest
 import rclpy
 import yaml
+from builtin_interfaces.msg import Time
 from lfd_bag.bag_writer import BagWriter
 from lfd_bag.schema import Durability, QosProfile, type_hash
 from lfd_experiment.graph import NodeProcess, node_process, ros_arguments
@@ -313,3 +314,67 @@ def test_recorder_on_sim_time_logs_the_players_clock(node_processes: list, tmp_p
     assert recorded_times == sorted(recorded_times)
     for recorded_time, original in zip(recorded_times, log_times, strict=True):
         assert abs(recorded_time - original) <= 50_000_000
+
+
+def test_recorder_on_sim_time_flushes_while_the_clock_stands_still(
+    graph: Graph, node_processes: list, tmp_path: Path
+) -> None:
+    """Its flushes (and topic discovery) go by steady time: a simulation that stops its clock
+    (lockstep between episodes, a finished run) does not stop them."""
+    clock = graph.node.create_publisher(Clock, "/clock", QoSProfile(depth=10))
+    publisher = graph.node.create_publisher(Odometry, ODOM, RELIABLE)
+    bag = tmp_path / "bag"
+    start(node_processes, "recorder", tmp_path, output=str(bag), topics=[ODOM], use_sim_time=True)
+
+    def subscribed() -> bool:
+        clock.publish(Clock(clock=Time(sec=5)))  # until the recorder has it
+        return publisher.get_subscription_count() > 0
+
+    assert graph.spin_until(subscribed, 15), "no recorder"
+    for number in range(50):  # the clock stays at 5 s from here on
+        publisher.publish(odometry(number))
+    assert graph.spin_until(lambda: flushed_count(bag, ODOM) == 50, 30), flushed_count(bag, ODOM)
+
+
+def write_sent_order_bag(path: Path, count: int) -> list[int]:
+    """Odometry logged in number order but published in reverse: publish times."""
+    start_ns = 1_700_000_000_000_000_000
+    publish_times = [start_ns + (count - number) * 1_000_000 for number in range(count)]
+    with BagWriter(path) as writer:
+        writer.add_topic(ODOM, "nav_msgs/msg/Odometry", [QosProfile()])
+        for number, publish_ns in enumerate(publish_times):
+            log_ns = start_ns + 10**9 + number * 1_000_000
+            writer.write(ODOM, serialize_message(odometry(number)), log_ns, publish_ns)
+    return publish_times
+
+
+def test_player_in_sent_order_replays_by_publish_time(
+    graph: Graph, node_processes: list, tmp_path: Path
+) -> None:
+    publish_times = write_sent_order_bag(tmp_path / "bag", count=100)
+    received = Received(graph, clock=True)
+    player = start(node_processes, "player", tmp_path, bag=str(tmp_path / "bag"),
+                   message_order="sent", clock=True, rate=0.0, wait_for_subscribers=1)
+    assert graph.spin_until(lambda: len(received.odom) == 100, timeout=20), len(received.odom)
+    graph.spin_until(lambda: player.poll() is not None, timeout=10)
+    assert wait_for_exit(player, timeout=1) == 0
+    assert received.odom == list(reversed(range(100)))
+    assert received.clock == sorted(received.clock)
+    assert set(received.clock) <= set(publish_times)
+
+
+@pytest.mark.parametrize(("parameters", "reason"), [
+    ({}, "parameter bag"),
+    ({"message_order": "random"}, "message_order must be received or sent"),
+    ({"topics": ["/not/recorded"]}, "has no topics ['/not/recorded']"),
+    ({"rate": -1.0}, "rate must be 0"),
+])
+def test_player_refuses_what_it_cannot_replay(
+    node_processes: list, tmp_path: Path, parameters: dict[str, Any], reason: str
+) -> None:
+    write_replay_bag(tmp_path / "bag", count=10, period_ns=1_000_000)
+    if parameters:
+        parameters = {"bag": str(tmp_path / "bag"), **parameters}
+    player = start(node_processes, "player", tmp_path, **parameters)
+    assert wait_for_exit(player, timeout=20) != 0
+    assert reason in (tmp_path / "player.log").read_text()

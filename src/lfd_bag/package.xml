@@ -11,10 +11,13 @@
   <exec_depend>rclpy</exec_depend>
   <exec_depend>rosgraph_msgs</exec_depend>
   <exec_depend>lfd_msgs</exec_depend>
+  <!-- offline.py: the learner's own code, and the parameter file reader of the headless runs. -->
+  <exec_depend>lfd_learner</exec_depend>
+  <exec_depend>lfd_sim</exec_depend>
+  <exec_depend>geometry_msgs</exec_depend>
   <exec_depend>python3-yaml</exec_depend>
   <!-- mcap (the Python MCAP library) comes from PyPI through the workspace's requirements.txt. -->
 
-  <test_depend>geometry_msgs</test_depend>
   <test_depend>nav_msgs</test_depend>
   <test_depend>python3-pytest</test_depend>
 

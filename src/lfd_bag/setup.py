@@ -20,6 +20,7 @@ setup(
         "console_scripts": [
             "recorder = lfd_bag.recorder_node:main",
             "player = lfd_bag.player_node:main",
+            "offline = lfd_bag.offline_cli:main",
         ],
     },
 )

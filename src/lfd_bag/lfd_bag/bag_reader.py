@@ -4,12 +4,16 @@ A bag is a rosbag2 directory (its files listed in ``metadata.yaml``) or a bare `
 Messages come in log-time order; `read_messages` deserializes them into the generated Python
 types (imported by name, so the type's package must be installed), `read_raw` leaves them CDR.
 A bag whose recorder was killed reads up to its last flush (see `lfd_bag.bag_writer`).
+
+Chunk CRCs are checked where the writer stored them (ours and rosbag2's do): a damaged bag
+fails with BagReadError instead of handing out altered messages.
 """
 
 from __future__ import annotations
 
 import heapq
 import importlib
+import struct
 from collections.abc import Collection, Iterator
 from contextlib import contextmanager
 from pathlib import Path
@@ -17,10 +21,11 @@ from typing import IO, Any, NamedTuple
 
 import yaml
 from mcap.exceptions import McapError
-from mcap.reader import make_reader
+from mcap.reader import NonSeekingReader, make_reader
 from mcap.records import Channel, Schema
-from mcap.stream_reader import StreamReader
+from mcap.stream_reader import CRCValidationError, StreamReader
 from rclpy.serialization import deserialize_message
+from zstandard import ZstdError
 
 from lfd_bag.schema import QosProfile, SchemaError, qos_profiles_from_yaml, split_type_name
 
@@ -159,14 +164,23 @@ def _mcap_stream(path: Path) -> Iterator[IO[bytes]]:
             yield stream
     except OSError as error:
         raise BagReadError(f"cannot read {path}: {error}") from None
-    except McapError as error:
-        raise BagReadError(f"{path} is not a readable MCAP file: {error!r}") from None
+    except (McapError, CRCValidationError, struct.error, ZstdError) as error:
+        # What mcap's readers raise for a damaged file: their own errors, a failed CRC, a
+        # record cut short (struct), a chunk that does not decompress (zstd).
+        detail = f"{type(error).__name__}: {error}" if str(error) else type(error).__name__
+        raise BagReadError(f"{path} is not a readable MCAP file: {detail}") from None
 
 
 def _raw_messages(path: Path, topics: Collection[str] | None) -> Iterator[RawMessage]:
     with _mcap_stream(path) as stream:
         wanted = None if topics is None else list(topics)
-        for schema, channel, message in make_reader(stream).iter_messages(topics=wanted):
+        reader = make_reader(stream, validate_crcs=True)
+        if reader.get_summary() is None:
+            # An unfinished file: mcap's indexed reader falls back to a linear scan that does
+            # not check CRCs; scan it with one that does.
+            stream.seek(0)
+            reader = NonSeekingReader(stream, validate_crcs=True)
+        for schema, channel, message in reader.iter_messages(topics=wanted):
             if schema is None or channel.message_encoding != "cdr":
                 raise BagReadError(f"{path}: topic {channel.topic} is not CDR of a ROS 2 type")
             yield RawMessage(

@@ -5,9 +5,18 @@ Parameters:
     rate (double): 1.0 (default) replays at the recorded speed, 2.0 twice as fast; 0 publishes
         as fast as possible.
     topics (string[]): The topics to replay; empty (default) replays all.
+    message_order (string): ``received`` (default) plays the messages in log-time order, timed
+        by their log times (when the recorder took them); ``sent`` in publish-time order, timed
+        by their publish times (the publishers' source timestamps), as rosbag2's
+        ``--message-order sent`` (Kilted) does. A recorder that fell behind took each topic's
+        backlog in turn, so across topics only ``sent`` keeps the order of publication (an
+        episode's END before the next episode's odometry); it holds the whole bag in memory.
     clock (bool): Publish /clock (rosgraph_msgs/Clock, best effort like rosbag2's) for nodes on
-        sim time: each message's recorded log time before the message, and the bag's start time
-        while waiting for subscribers. A recorded /clock topic is then not replayed. Default false.
+        sim time: each message's time (in message_order) before the message, and the first one
+        while waiting for subscribers. A recorded /clock topic is then not replayed. Default
+        false. A bag of a graph on sim time (the lockstep simulator) holds the graph's own
+        /clock: replay it with clock false and message_order sent to give the nodes the
+        clock of the recording, interleaved with the messages as it was.
     wait_for_subscribers (int): Before playing, wait until every replayed topic has this many
         subscribers (default 0: start at once).
     wait_timeout (double): Seconds to wait for them before giving up with an error (default 10).
@@ -15,14 +24,17 @@ Parameters:
         subscriber that falls behind for a moment does not lose messages.
 
 Each topic is offered the QoS its recorded publishers offered (rosbag2's rule: their common
-profile, else the default). Messages are published as recorded, CDR, in log-time order; before
-exiting the player waits until reliable subscribers have acknowledged everything.
+profile, else the default). Messages are published as recorded, CDR; before exiting the player
+waits until reliable subscribers have acknowledged everything.
+
+    ros2 run lfd_bag player --ros-args -p bag:=session -p rate:=2.0 -p clock:=true
 """
 
 from __future__ import annotations
 
 import itertools
 import time
+from collections.abc import Callable, Iterator
 from pathlib import Path
 
 import rclpy
@@ -34,13 +46,17 @@ from rclpy.qos import QoSProfile, ReliabilityPolicy
 from rclpy.time import Time
 from rosgraph_msgs.msg import Clock
 
-from lfd_bag.bag_reader import BagReadError, message_type, read_raw, read_topics
+from lfd_bag.bag_reader import BagReadError, RawMessage, message_type, read_raw, read_topics
 from lfd_bag.qos import publisher_qos
 
 CLOCK_TOPIC = "/clock"
 _CLOCK_QOS = QoSProfile(depth=1, reliability=ReliabilityPolicy.BEST_EFFORT)
 _SLEEP_SLICE_S = 0.05  # longest sleep before looking whether the node was shut down
 _ACK_TIMEOUT = Duration(seconds=5)
+_MESSAGE_TIMES: dict[str, Callable[[RawMessage], int]] = {
+    "received": lambda message: message.log_time_ns,
+    "sent": lambda message: message.publish_time_ns,
+}
 
 
 class PlayerError(RuntimeError):
@@ -55,6 +71,7 @@ class Player(Node):
         bag = self.declare_parameter("bag", "").value
         self._rate = self.declare_parameter("rate", 1.0).value
         wanted = set(self.declare_parameter("topics", Parameter.Type.STRING_ARRAY).value or ())
+        order = self.declare_parameter("message_order", "received").value
         clock = self.declare_parameter("clock", False).value
         self._subscribers = self.declare_parameter("wait_for_subscribers", 0).value
         self._wait_timeout = self.declare_parameter("wait_timeout", 10.0).value
@@ -64,6 +81,10 @@ class Player(Node):
         self._bag = Path(bag)
         if self._rate < 0:
             raise PlayerError(f"rate must be 0 (as fast as possible) or more, not {self._rate}")
+        if order not in _MESSAGE_TIMES:
+            raise PlayerError(f"message_order must be {' or '.join(_MESSAGE_TIMES)}, not {order!r}")
+        self._sent_order = order == "sent"
+        self._time_of = _MESSAGE_TIMES[order]
 
         self._topic_publishers: dict[str, Publisher] = {}
         for topic in read_topics(self._bag):
@@ -88,23 +109,27 @@ class Player(Node):
         Raises:
             PlayerError: the subscribers did not appear in time.
         """
-        messages = read_raw(self._bag, list(self._topic_publishers))
+        messages: Iterator[RawMessage] = read_raw(self._bag, list(self._topic_publishers))
+        if self._sent_order:
+            messages = iter(sorted(messages, key=self._time_of))  # stable: ties as recorded
         first = next(messages, None)
         if first is None:
             self.get_logger().info(f"{self._bag} has no messages to replay")
             return 0
-        self._wait_for_subscribers(first.log_time_ns)
+        first_ns = self._time_of(first)
+        self._wait_for_subscribers(first_ns)
         self.get_logger().info(f"playing {self._bag} at rate {self._rate or 'unlimited'}")
         published = 0
         start_wall = time.monotonic()
         for message in itertools.chain([first], messages):
+            message_ns = self._time_of(message)
             if self._rate > 0:
-                due = start_wall + (message.log_time_ns - first.log_time_ns) / 1e9 / self._rate
+                due = start_wall + (message_ns - first_ns) / 1e9 / self._rate
                 if not self._sleep_until(due):
                     break
             if not self.context.ok():
                 break
-            self._publish_clock(message.log_time_ns)
+            self._publish_clock(message_ns)
             self._topic_publishers[message.topic].publish(message.data)
             published += 1
         if self.context.ok():

@@ -7,6 +7,7 @@ Parameters:
         topic that is not hidden.
     discovery_period (double): Seconds between looks for new topics (default 0.2).
     flush_period (double): Seconds between flushes to disk (default 0.5): what a SIGKILL loses.
+        Both periods are of steady (wall) time, also on sim time.
     queue_depth (int): Subscription queue depth, KEEP_LAST (default 1000).
     compression (string): MCAP chunk compression, ``none`` (default) or ``zstd``.
     chunk_size (int): Message bytes per MCAP chunk (default rosbag2's, 768 KiB).
@@ -31,6 +32,7 @@ from pathlib import Path
 from typing import Any
 
 import rclpy
+from rclpy.clock import Clock, ClockType
 from rclpy.executors import ExternalShutdownException
 from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
 from rclpy.node import Node
@@ -109,8 +111,11 @@ class Recorder(Node):
         self._writer = BagWriter(Path(output), compression=compression, chunk_size=chunk_size)
         self._recorded: set[str] = set()
         self._skipped: set[str] = set()
-        self.create_timer(discovery_period, self._discover)
-        self.create_timer(flush_period, self._writer.flush)
+        # On the steady clock, not the node's: on sim time a clock that stands still (lockstep
+        # between episodes, a paused or finished simulation) would stop discovery and flushes.
+        steady = Clock(clock_type=ClockType.STEADY_TIME)
+        self.create_timer(discovery_period, self._discover, clock=steady)
+        self.create_timer(flush_period, self._writer.flush, clock=steady)
         wanted = sorted(self._wanted) if self._wanted else "all topics"
         self.get_logger().info(f"recording {wanted} to {self._writer.path}")
 

@@ -1,0 +1,431 @@
+"""Offline use of recorded bags, with no graph running: a memory built from demonstrations, the
+exact rebuild of a learner's memory from its demonstrations and critiques, and the evaluation
+of a memory on recorded steps.
+
+Everything runs the code the live learner runs (learner_node.py, controller_node.py): steps from
+lfd_learner.inputs.InputSync (recording.py), observations from Controller.observe with the
+controller reset at every episode's start, demonstrations from DemonstrationRecorder added with
+Learner.with_demonstration, critiques applied with Learner.critique. Settings come from the
+learner's section (with `/**`) of a parameter file: control_rate, the Table 1 limits, lookup,
+kappa, cap and record_phases.
+
+Segments: what one run of the controller covers.
+    episodes  a bag with lfd/episode: each episode that ended, on the steps stamped in
+              [start, end]; the last state (stamped end) is observed but not acted on
+    runs      a bag without it (a teleop recorded with `ros2 bag record`): the whole bag, or,
+              with a gap, each run of steps with no more than gap seconds between stamps; a run
+              ends one control period after its last step, and gets the trajectory id after the
+              largest one in the memory so far
+
+Demonstrations: the segments in the learner's record_phases (and every run), in the order they
+ended, with trajectory id = episode id; an aborted episode is not recorded, as in the node. A
+segment's commands are those stamped from its start to before its end; each step takes the
+last command stamped at or after it and before the next step, and holds the one before if it
+has none (demonstration.py).
+
+Rebuild: from the start memory (empty, or the file the learner started from), in the order the
+bags recorded them, each demonstration at its episode's END and each lfd/critique, applied with
+Learner.critique to the episode's trace rebuilt from its lfd/decision messages. Each critique
+must give the memory revision and the number of raised scaling factors the learner reported,
+and the result the datapoints and revision of the last recorded lfd/memory status; otherwise the
+rebuild fails, saying where it parted from the learner.
+
+Evaluation: one step at a time, open loop. At each step the policy pi = NN(o, M) is given the
+observation of the recorded inputs and, as its previous command, the command the recorded
+driver held at the step before (a stop at a segment's first step), and its command is limited
+as Controller.step limits it. On the learner's own episodes, evaluated with the memory it drove
+with, this is exactly what the learner chose: the same observations, datapoints, distances and
+commands. (The controller's interruptions, by stale inputs or a disable, are not in a bag; in
+lockstep on sim time there are none.)
+"""
+
+from __future__ import annotations
+
+import bisect
+import math
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass
+from pathlib import Path
+
+from lfd_learner.command import STOP, Command, Limits, limit_command
+from lfd_learner.controller import Controller, NonFiniteObservation
+from lfd_learner.critique_update import CritiqueError
+from lfd_learner.demonstration import DemonstrationRecorder
+from lfd_learner.inputs import Inputs
+from lfd_learner.learner import Learner
+from lfd_learner.memory import LOOKUPS, Memory
+from lfd_learner.policy import NearestNeighbourPolicy
+from lfd_sim.parameter_file import ParameterFileError, node_parameters
+
+from lfd_bag.recording import (
+    OfflineError,
+    RecordedCommand,
+    RecordedCritique,
+    RecordedEpisode,
+    Recording,
+    Sync,
+    read_recording,
+)
+
+Warn = Callable[[str], None]
+INPUTS = ("odom", "ball")
+_PARAMETERS = ("control_rate", "v_max", "omega_max", "v_dot_max", "omega_dot_max", "lookup",
+               "kappa", "cap", "record_phases")
+
+
+@dataclass(frozen=True)
+class Settings:
+    """The learner's parameters that offline use depends on."""
+
+    limits: Limits
+    dt: float
+    lookup: str
+    kappa: float
+    cap: float
+    record_phases: tuple[str, ...]
+
+    @classmethod
+    def from_parameter_file(cls, path: Path, node_name: str = "learner",
+                            lookup: str | None = None) -> Settings:
+        """What the node gets from the file (its section over `/**`); lookup overrides.
+
+        Raises:
+            OfflineError: the file cannot be read, lacks a parameter or has an invalid one.
+        """
+        try:
+            parameters = node_parameters(path, node_name)
+        except ParameterFileError as error:
+            raise OfflineError(str(error)) from None
+        if missing := [name for name in _PARAMETERS if name not in parameters]:
+            raise OfflineError(f"{path}: the parameters of {node_name} (its section and /**) "
+                               f"lack {', '.join(missing)}")
+        lookup = lookup or parameters["lookup"]
+        if lookup not in LOOKUPS:
+            raise OfflineError(f"unknown lookup {lookup!r}; known: {', '.join(LOOKUPS)}")
+        try:
+            limits = Limits(*(float(parameters[name]) for name in _PARAMETERS[1:5]))
+            rate = float(parameters["control_rate"])
+            if not (math.isfinite(rate) and rate > 0.0):
+                raise ValueError(f"control_rate must be finite and > 0, got {rate!r}")
+        except (TypeError, ValueError) as error:
+            raise OfflineError(f"{path}: {error}") from None
+        return cls(limits, 1.0 / rate, lookup, float(parameters["kappa"]),
+                   float(parameters["cap"]), tuple(parameters["record_phases"]))
+
+    @property
+    def dt_ns(self) -> int:
+        return round(self.dt * 1e9)
+
+    def learner(self, memory: Memory | None = None) -> Learner:
+        """A learner with these settings, from memory (default: empty)."""
+        if memory is not None and memory.lookup != self.lookup:
+            raise OfflineError(f"the start memory uses the {memory.lookup!r} lookup, not "
+                               f"{self.lookup!r} (--lookup {memory.lookup} to add to it)")
+        return Learner(memory if memory is not None else Memory.empty(self.lookup), self.limits,
+                       self.dt, kappa=self.kappa, cap=self.cap)
+
+
+@dataclass(frozen=True)
+class Segment:
+    """The steps one run of the controller covers: an episode, or a run of inputs."""
+
+    episode_id: int  # the trajectory id of its demonstration
+    phase: str  # "" for a run
+    start_ns: int
+    end_ns: int  # steps stamped before it are acted on
+    steps: Sequence[Inputs]  # in stamp order
+    expected_steps: int  # the steps the episode took (the END's count), or the run's
+    aborted: bool = False
+
+    def acted(self) -> Sequence[Inputs]:
+        return [inputs for inputs in self.steps if inputs.stamp_ns < self.end_ns]
+
+    def commands(self, commands: Sequence[RecordedCommand]) -> list[RecordedCommand]:
+        """The commands stamped from the start to before the end, in recorded order."""
+        return [c for c in commands if self.start_ns <= c.stamp_ns < self.end_ns]
+
+    @property
+    def name(self) -> str:
+        return f"episode {self.episode_id} ({self.phase})" if self.phase else f"run {self.episode_id}"
+
+
+def episode_segment(episode: RecordedEpisode, steps: Sequence[Inputs]) -> Segment:
+    stamps = [inputs.stamp_ns for inputs in steps]
+    first = bisect.bisect_left(stamps, episode.start_ns)
+    last = bisect.bisect_right(stamps, episode.end_ns)
+    return Segment(episode.episode_id, episode.phase, episode.start_ns, episode.end_ns,
+                   steps[first:last], episode.steps, episode.aborted)
+
+
+def run_segments(steps: Sequence[Inputs], gap: float | None, dt_ns: int,
+                 first_id: int) -> list[Segment]:
+    """The whole bag as one run, or runs split where stamps are more than gap s apart."""
+    runs: list[list[Inputs]] = []
+    for inputs in steps:
+        if runs and (gap is None or inputs.stamp_ns - runs[-1][-1].stamp_ns <= gap * 1e9):
+            runs[-1].append(inputs)
+        else:
+            runs.append([inputs])
+    return [Segment(first_id + i, "", run[0].stamp_ns, run[-1].stamp_ns + dt_ns, run, len(run))
+            for i, run in enumerate(runs)]
+
+
+@dataclass(frozen=True)
+class Bag:
+    """A bag as read, and its segments (episodes in the order they ended, or runs)."""
+
+    recording: Recording
+    segments: list[Segment]
+    has_episodes: bool
+
+    @classmethod
+    def read(cls, path: Path, settings: Settings, *, remap: dict[str, str], sync: Sync,
+             gap: float | None, first_run_id: int, needs: Sequence[str], why: str) -> Bag:
+        """Raises OfflineError: the bag cannot be read or lacks a topic of needs."""
+        recording = read_recording(path, remap)
+        recording.require(needs, remap, why)
+        steps = recording.steps(sync, settings.dt)
+        if recording.has("lfd/episode", remap):
+            return cls(recording, [episode_segment(e, steps) for e in recording.episodes], True)
+        return cls(recording, run_segments(steps, gap, settings.dt_ns, first_run_id), False)
+
+
+def _next_trajectory_id(memory: Memory) -> int:
+    return int(memory.trajectory.max()) + 1 if len(memory) else 1
+
+
+# Demonstrations ---------------------------------------------------------------------------
+
+
+def records(segment: Segment, settings: Settings) -> bool:
+    """Whether the learner records the segment as a demonstration."""
+    return not segment.aborted and (segment.phase == "" or segment.phase in settings.record_phases)
+
+
+def record_demonstration(learner: Learner, segment: Segment,
+                         commands: Sequence[RecordedCommand]) -> DemonstrationRecorder:
+    """The segment's demonstration as the learner node records it: the controller reset at the
+    start, every step observed, the segment's commands paired with the steps."""
+    learner.controller.reset()
+    recorder = learner.recorder()
+    for inputs in segment.steps:
+        try:
+            observation = learner.controller.observe(inputs.robot, inputs.ball_x, inputs.ball_y)
+        except NonFiniteObservation:
+            continue  # not recorded, as in the node
+        recorder.add_observation(inputs.stamp_ns, observation)
+    for recorded in segment.commands(commands):
+        recorder.add_command(recorded.stamp_ns, recorded.command)  # one not finite is ignored
+    return recorder
+
+
+def add_demonstration(learner: Learner, settings: Settings, segment: Segment,
+                      commands: Sequence[RecordedCommand], warn: Warn) -> tuple[int, int] | None:
+    """Add the segment's demonstration to the learner's memory, if the learner records it and
+    it has steps; (trajectory id, datapoints added) if it did."""
+    if not records(segment, settings):
+        return None
+    recorder = record_demonstration(learner, segment, commands)
+    recorded = recorder.steps_before(segment.end_ns)
+    if recorded < segment.expected_steps:
+        warn(f"{segment.name}: recorded {recorded} of {segment.expected_steps} steps")
+    if not recorded:
+        return None
+    learner.use(learner.with_demonstration(segment.episode_id, recorder, segment.end_ns))
+    return segment.episode_id, recorded
+
+
+@dataclass(frozen=True)
+class Built:
+    """A memory made offline, and what went into it."""
+
+    memory: Memory
+    demonstrations: list[tuple[int, int]]  # (trajectory id, datapoints)
+    critiques: int = 0
+
+
+def build_memory(bags: Sequence[Path], settings: Settings, *, start: Memory | None = None,
+                 remap: dict[str, str] | None = None, sync: Sync = Sync.AUTO,
+                 gap: float | None = None, warn: Warn = lambda message: None) -> Built:
+    """M = G(TR) from the demonstrations of the bags, in order, added to start.
+
+    Raises:
+        OfflineError: a bag cannot be read, lacks odom, ball or cmd_vel, or no bag holds a
+            demonstration.
+    """
+    learner = settings.learner(start)
+    demonstrations = []
+    for path in bags:
+        bag = Bag.read(path, settings, remap=remap or {}, sync=sync, gap=gap,
+                       first_run_id=_next_trajectory_id(learner.memory),
+                       needs=(*INPUTS, "cmd_vel"), why="a demonstration")
+        _warn_frames(bag, warn)
+        for segment in bag.segments:
+            if added := add_demonstration(learner, settings, segment, bag.recording.commands, warn):
+                demonstrations.append(added)
+    if not demonstrations:
+        raise OfflineError(f"no demonstration in {', '.join(map(str, bags))}: no episode of the "
+                           f"phases {', '.join(settings.record_phases)} (or run) with steps")
+    return Built(learner.memory, demonstrations)
+
+
+def rebuild_memory(bags: Sequence[Path], settings: Settings, *, start: Memory | None = None,
+                   remap: dict[str, str] | None = None, sync: Sync = Sync.AUTO,
+                   warn: Warn = lambda message: None) -> Built:
+    """The learner's memory, exactly: its demonstrations and critiques in the order recorded.
+
+    Raises:
+        OfflineError: a bag cannot be read or lacks a topic; a critique cannot be applied (its
+            episode did not end or has no decisions in the bag) or does not give what the
+            learner reported; the result is not the learner's last recorded memory status.
+    """
+    learner = settings.learner(start)
+    demonstrations: list[tuple[int, int]] = []
+    critiques = 0
+    last_status = None  # (bag, status)
+    for path in bags:
+        bag = Bag.read(path, settings, remap=remap or {}, sync=sync, gap=None,
+                       first_run_id=0, needs=(*INPUTS, "cmd_vel", "lfd/episode"),
+                       why="rebuilding the learner's memory")
+        _warn_frames(bag, warn)
+        segments = iter(bag.segments)  # one per episode, in the order of recording.episodes
+        ended: dict[int, Segment] = {}
+        in_bag = 0
+        for event in bag.recording.events:
+            if isinstance(event, RecordedEpisode):
+                segment = ended[event.episode_id] = next(segments)
+                if added := add_demonstration(learner, settings, segment, bag.recording.commands,
+                                              warn):
+                    demonstrations.append(added)
+            else:
+                in_bag += 1
+                _apply_critique(learner, event, in_bag, ended, bag.recording)
+        critiques += in_bag
+        if bag.recording.statuses:
+            last_status = (path, bag.recording.statuses[-1])
+    memory = learner.memory
+    if last_status is not None:
+        path, status = last_status
+        if (status.datapoints, status.revision) != (len(memory), memory.revision):
+            raise OfflineError(
+                f"{path}: the learner's last memory status had {status.datapoints} datapoints at "
+                f"revision {status.revision}; rebuilt: {len(memory)} at revision {memory.revision} "
+                "(did the learner start from a memory file? pass it as --start-from)")
+    else:
+        warn("no lfd/memory status recorded: the rebuild could not be checked against it")
+    return Built(memory, demonstrations, critiques)
+
+
+def _apply_critique(learner: Learner, critique: RecordedCritique, number: int,
+                    ended: dict[int, Segment], recording: Recording) -> None:
+    where = f"{recording.path}: critique {number}, of episode {critique.episode_id}"
+    segment = ended.get(critique.episode_id)
+    if segment is None:
+        raise OfflineError(f"{where}: the episode did not end before it in the bag")
+    steps = [step for step in recording.decisions.get(critique.episode_id, [])
+             if segment.start_ns <= step.stamp_ns <= segment.end_ns]
+    if not steps:
+        raise OfflineError(f"{where}: the bag has no lfd/decision of that episode (was "
+                           "lfd/decision recorded, and did the learner drive it?)")
+    learner.add_trace(critique.episode_id, steps, segment.end_ns)
+    try:
+        memory, changes = learner.critique(critique.episode_id, critique.steps, critique.g)
+    except CritiqueError as error:
+        raise OfflineError(f"{where}: {error}") from None
+    if (memory.revision, len(changes)) != (critique.memory_revision, critique.datapoints_updated):
+        raise OfflineError(
+            f"{where}: rebuilt revision {memory.revision} with {len(changes)} scaling factors "
+            f"raised; the learner reported revision {critique.memory_revision} with "
+            f"{critique.datapoints_updated} (did the learner start from a memory file? pass it "
+            "as --start-from)")
+    learner.use(memory)
+
+
+def _warn_frames(bag: Bag, warn: Warn) -> None:
+    if bag.recording.frame_errors:
+        warn(f"{bag.recording.path}: {bag.recording.frame_errors} steps without a usable ball "
+             "frame (neither the odometry's nor the robot's) were left out")
+
+
+# Evaluation -------------------------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class EvaluatedStep:
+    """One recorded step next to what the policy would have chosen there."""
+
+    episode_id: int
+    phase: str
+    step: int
+    stamp_ns: int
+    recorded: Command
+    policy: Command
+    datapoints: tuple[int, ...]
+    distances: tuple[float, ...]
+
+
+def held_commands(steps: Sequence[Inputs], commands: Sequence[RecordedCommand]) -> list[Command]:
+    """The command the driver held at each step, by the rule DemonstrationRecorder pairs them
+    with (the last stamped at or after the step and before the next; else the one before; a
+    stop before the first), not limited: what was sent."""
+    stamps = [inputs.stamp_ns for inputs in steps]
+    own: list[Command | None] = [None] * len(stamps)
+    for recorded in sorted(commands, key=lambda c: c.stamp_ns):  # stable: then in arrival order
+        i = bisect.bisect_right(stamps, recorded.stamp_ns) - 1
+        if i >= 0 and recorded.command.is_finite():
+            own[i] = recorded.command
+    held, result = STOP, []
+    for command in own:
+        held = command if command is not None else held
+        result.append(held)
+    return result
+
+
+def evaluate_segment(policy: NearestNeighbourPolicy, settings: Settings, segment: Segment,
+                     commands: Sequence[RecordedCommand]) -> list[EvaluatedStep]:
+    controller = Controller(policy, settings.limits, settings.dt)  # reset, as at a START
+    steps = segment.acted()
+    recorded = held_commands(steps, segment.commands(commands))
+    evaluated: list[EvaluatedStep] = []
+    previous = STOP
+    for inputs, command in zip(steps, recorded, strict=True):
+        try:
+            observation = controller.observe(inputs.robot, inputs.ball_x, inputs.ball_y)
+        except NonFiniteObservation:
+            previous = command  # no step: the node stopped (and took no decision)
+            continue
+        action = policy.act(observation, previous)
+        chosen = limit_command(action.command, previous, settings.limits, settings.dt)
+        evaluated.append(EvaluatedStep(segment.episode_id, segment.phase, len(evaluated),
+                                       inputs.stamp_ns, command, chosen, action.datapoints,
+                                       action.distances))
+        previous = command
+    return evaluated
+
+
+def evaluate(bags: Sequence[Path], memory: Memory, settings: Settings, *,
+             phases: Sequence[str] = (), remap: dict[str, str] | None = None,
+             sync: Sync = Sync.AUTO, gap: float | None = None,
+             warn: Warn = lambda message: None) -> list[EvaluatedStep]:
+    """The policy of memory on every acted step of the bags' segments (of phases, if given).
+
+    Raises:
+        OfflineError: the memory is empty, a bag cannot be read or lacks a topic, or no segment
+            has a step.
+    """
+    if not len(memory):
+        raise OfflineError("the memory is empty: there is no policy to evaluate")
+    policy = NearestNeighbourPolicy(memory)
+    evaluated: list[EvaluatedStep] = []
+    for path in bags:
+        bag = Bag.read(path, settings, remap=remap or {}, sync=sync, gap=gap, first_run_id=1,
+                       needs=(*INPUTS, "cmd_vel"), why="an evaluation")
+        _warn_frames(bag, warn)
+        for segment in bag.segments:
+            if not (phases and bag.has_episodes) or segment.phase in phases:
+                evaluated += evaluate_segment(policy, settings, segment, bag.recording.commands)
+    if not evaluated:
+        which = f" of the phases {', '.join(phases)}" if phases else ""
+        raise OfflineError(f"no step to evaluate in {', '.join(map(str, bags))}: no episode{which} "
+                           "(or run) with steps")
+    return evaluated
