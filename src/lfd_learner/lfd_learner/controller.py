@@ -54,20 +54,28 @@ class Controller:
         self._index = 0
 
     def reset(self) -> None:
-        """Start afresh, as at an episode's start: no previous step, the base at rest."""
+        """Start afresh, as at an episode's start: no previous step, the base at rest, steps
+        counted from 0."""
+        self.interrupt()
+        self._index = 0
+
+    def interrupt(self) -> None:
+        """The base was stopped within an episode (inputs stale or not finite, driving disabled):
+        the next step starts from rest, with no previous observation to difference against.
+        Steps go on being counted, so that every step of an episode keeps an index of its own
+        (a critique labels steps by it)."""
         self._tracker.reset()
         self._previous = STOP
-        self._index = 0
 
     def observe(self, robot: Pose2D, ball_x: float, ball_y: float) -> np.ndarray:
         """The observation at this step, without acting on it.
 
         Raises:
-            NonFiniteObservation: the inputs are not finite; the controller is reset.
+            NonFiniteObservation: the inputs are not finite; the controller is interrupted.
         """
         observation = self._tracker.observe(robot, ball_x, ball_y)
         if not np.isfinite(observation).all():
-            self.reset()
+            self.interrupt()
             raise NonFiniteObservation(f"observation {observation} from robot {robot}, "
                                        f"ball ({ball_x}, {ball_y}) is not finite")
         return observation
@@ -83,7 +91,7 @@ class Controller:
         observation = self.observe(robot, ball_x, ball_y)
         action = self.policy.act(observation, self._previous)
         if not action.command.is_finite():
-            self.reset()
+            self.interrupt()
             raise NonFiniteObservation(f"policy command {action.command} is not finite")
         command = limit_command(action.command, self._previous, self.limits, self.dt)
         step = Step(stamp_ns, self._index, observation, command, action.datapoints, action.distances)

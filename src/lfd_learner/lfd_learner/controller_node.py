@@ -13,10 +13,15 @@ Episodes (parameter follow_episodes): the node acts in the episodes whose phase 
 drive_phases (and the learner records in its record_phases), on the inputs stamped from the
 episode's start to its end. Inputs that arrive before the START event of their episode wait for
 it, so the first step of an episode never runs on the last one's state, whatever order the
-topics arrive in. With follow_episodes false the node drives whenever it is enabled.
+topics arrive in: inputs stamped after the current episode's end, and, before an episode's first
+step, inputs stamped more than input_timeout after its start (an episode's first step is its
+start state) wait as belonging to a later episode. The latter is what a node that joins a
+running graph sees: the history of episode events (transient local) comes in while the current
+inputs already arrive. With follow_episodes false the node drives whenever it is enabled.
 
 Safety: the node sends a zero command, at every control tick, while it should be driving and
-its inputs are older than input_timeout; on every step while it is disabled (service ~/enable),
+its inputs are older than input_timeout (in an episode, once its first step was taken: before,
+the node has commanded nothing to stop); on every step while it is disabled (service ~/enable),
 has no policy, or its inputs give no finite observation. Commands stay within the Table 1 limits.
 """
 
@@ -36,12 +41,21 @@ from rclpy.executors import ExternalShutdownException
 from rclpy.experimental.events_executor import EventsExecutor
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
+from rclpy.serialization import deserialize_message
 from std_srvs.srv import SetBool
 
 from lfd_learner.command import STOP, Command, Limits
 from lfd_learner.controller import Controller, NonFiniteObservation, Step
 from lfd_learner.inputs import FrameError, Inputs, InputSync
-from lfd_learner.messages import ball_from_msg, odometry_from_msg, to_ns, to_time, twist_from_command
+from lfd_learner.messages import (
+    ball_from_cdr,
+    ball_from_msg,
+    odometry_from_cdr,
+    odometry_from_msg,
+    set_time,
+    set_twist,
+    to_ns,
+)
 from lfd_msgs.msg import EpisodeEvent
 
 # Reliable and deep enough that nothing is dropped while a callback runs long (a memory save).
@@ -70,6 +84,7 @@ class Episode:
     end_ns: int | None = None
     outcome: int = EpisodeEvent.OUTCOME_NONE
     steps: int = 0
+    begun: bool = False  # its first step (its start state) was taken
 
 
 class ControllerNode(Node):
@@ -101,9 +116,16 @@ class ControllerNode(Node):
 
         self._cmd_type = TwistStamped if self.stamped_cmd else Twist
         self.cmd_publisher = self.create_publisher(self._cmd_type, "cmd_vel", COMMAND_QOS)
+        # One command message, refilled at every send (rclpy serializes it as it publishes):
+        # building the message objects anew took most of a step's time before the publish.
+        self._cmd = self._cmd_type()
+        if self.stamped_cmd:
+            self._cmd.header.frame_id = "base_link"
         self.create_subscription(EpisodeEvent, "lfd/episode", self._on_episode, EPISODE_QOS)
-        self.create_subscription(Odometry, "odom", self._on_odometry, INPUT_QOS)
-        self.create_subscription(PoseStamped, "ball", self._on_ball, INPUT_QOS)
+        # Raw: the inputs are read from their bytes (messages.odometry_from_cdr), ten times faster
+        # than rclpy builds the messages.
+        self.create_subscription(Odometry, "odom", self._on_odometry, INPUT_QOS, raw=True)
+        self.create_subscription(PoseStamped, "ball", self._on_ball, INPUT_QOS, raw=True)
         self.create_service(SetBool, "~/enable", self._on_enable)
         self.create_timer(self.dt, self._on_tick)
 
@@ -127,31 +149,39 @@ class ControllerNode(Node):
 
     # Inputs -------------------------------------------------------------------------------
 
-    def _on_odometry(self, msg: Odometry) -> None:
-        self._take(self.sync.add_odometry, odometry_from_msg(msg))
+    def _on_odometry(self, data: bytes) -> None:
+        odometry = odometry_from_cdr(data) or odometry_from_msg(deserialize_message(data, Odometry))
+        self._take(self.sync.add_odometry, odometry)
 
-    def _on_ball(self, msg: PoseStamped) -> None:
-        self._take(self.sync.add_ball, ball_from_msg(msg))
+    def _on_ball(self, data: bytes) -> None:
+        ball = ball_from_cdr(data) or ball_from_msg(deserialize_message(data, PoseStamped))
+        self._take(self.sync.add_ball, ball)
 
     def _take(self, add: Callable[[T], Inputs | None], item: T) -> None:
-        try:
-            inputs = add(item)
-        except FrameError as error:
-            self.get_logger().error(str(error), throttle_duration_sec=1.0)
-            return
+        inputs = self._paired(add, item)
         if inputs is not None:
             self._on_inputs(inputs)
+
+    def _paired(self, pairing: Callable[..., Inputs | None], *args: object) -> Inputs | None:
+        """The inputs pairing(*args) completes, if any; None, and an error logged, for a ball in
+        a frame the node cannot use (no step is taken on it)."""
+        try:
+            return pairing(*args)
+        except FrameError as error:
+            self.get_logger().error(str(error), throttle_duration_sec=1.0)
+            return None
 
     def _on_inputs(self, inputs: Inputs) -> None:
         if not self.follow_episodes:
             self._act(inputs, None, Role.DRIVE)
             return
         episode = self.episode
-        if episode is None or inputs.stamp_ns < episode.start_ns:
+        if (episode is None or inputs.stamp_ns < episode.start_ns
+                or (episode.end_ns is not None and inputs.stamp_ns > episode.end_ns)
+                or (not episode.begun and inputs.stamp_ns - episode.start_ns > self.input_timeout_ns)):
             self._pending = [*self._pending[-(_PENDING - 1):], inputs]
             return
-        if episode.end_ns is not None and inputs.stamp_ns > episode.end_ns:
-            return
+        episode.begun = True
         if episode.role is not Role.IDLE:
             self._act(inputs, episode, episode.role)
 
@@ -166,7 +196,7 @@ class ControllerNode(Node):
             self.on_observation(inputs.stamp_ns, observation, episode)
             return
         if not self.enabled or self.controller.policy is None:
-            self.controller.reset()
+            self.controller.interrupt()
             self.send(STOP, inputs.stamp_ns)
             return
         try:
@@ -179,15 +209,12 @@ class ControllerNode(Node):
         self.on_step(step, episode)
 
     def send(self, command: Command, stamp_ns: int) -> None:
-        twist = twist_from_command(command)
         if self.stamped_cmd:
-            msg = TwistStamped()
-            msg.header.stamp = to_time(stamp_ns)
-            msg.header.frame_id = "base_link"
-            msg.twist = twist
-            self.cmd_publisher.publish(msg)
+            set_time(self._cmd.header.stamp, stamp_ns)
+            set_twist(self._cmd.twist, command)
         else:
-            self.cmd_publisher.publish(twist)
+            set_twist(self._cmd, command)
+        self.cmd_publisher.publish(self._cmd)
 
     # Episodes -----------------------------------------------------------------------------
 
@@ -228,24 +255,25 @@ class ControllerNode(Node):
             return
         now_ns = self.get_clock().now().nanoseconds
         newest = self.sync.oldest_input_ns()
-        if self.episode is not None and (newest is None or newest < self.episode.start_ns):
-            newest = self.episode.start_ns  # the START event counts as fresh input
-        if newest is None or now_ns - newest > self.input_timeout_ns:
+        begun = self.episode is None or self.episode.begun  # (None: not following episodes)
+        if begun and (newest is None or now_ns - newest > self.input_timeout_ns):
             if not self._stopped:
                 self.get_logger().warning("inputs are stale: stopping the robot")
             self._stopped = True
-            self.controller.reset()
+            self.controller.interrupt()
             self.send(STOP, now_ns)
             return
         if not self.sync.exact:
-            inputs = self.sync.latest()
+            # Through the episode's window like exact steps: the first tick of an episode must
+            # not act on the newest inputs of the one before.
+            inputs = self._paired(self.sync.latest)
             if inputs is not None:
-                self._act(inputs, self.episode, Role.DRIVE)
+                self._on_inputs(inputs)
 
     def _on_enable(self, request: SetBool.Request, response: SetBool.Response) -> SetBool.Response:
         self.enabled = request.data
         if not self.enabled:
-            self.controller.reset()
+            self.controller.interrupt()
             if self._driving():
                 self.send(STOP, self.get_clock().now().nanoseconds)
         response.success = True

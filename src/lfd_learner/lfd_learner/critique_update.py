@@ -56,6 +56,8 @@ def validate(memory: Memory, steps: Sequence[CritiquedStep], kappa: float, cap: 
         raise CritiqueError(f"kappa must be finite and > 0, got {kappa!r}")
     if not (math.isfinite(cap) and cap > 0.0):
         raise CritiqueError(f"cap must be finite and > 0, got {cap!r}")
+    if not steps:
+        raise CritiqueError("no steps to critique")
     groups = len(memory.groups)
     for i, step in enumerate(steps):
         if not (math.isfinite(step.g) and 0.0 <= step.g <= 1.0):

@@ -3,7 +3,9 @@
 Two ways of pairing:
     exact   the odometry and the ball pose that carry the same stamp make one step (a simulator,
             or any source that stamps both from one clock); each stamp is used once.
-    latest  the newest odometry and ball pose, whenever the caller's control timer asks.
+    latest  the newest odometry and ball pose, whenever the caller's control timer asks, once
+            per odometry: a tick with no new odometry takes no step, as a second step on the
+            same robot state would observe zero motion.
 
 The ball pose may be given in the odometry's frame (its header.frame_id, e.g. odom: a global
 tracker or the simulator) or in the robot's (its child_frame_id, e.g. base_link: a tracker on
@@ -75,7 +77,7 @@ class InputSync:
         self.exact = exact
         self._odometry: dict[int, Odometry] = {}
         self._balls: dict[int, BallPose] = {}
-        self._last_ns = -1  # stamp of the last step handed out in exact mode
+        self._last_ns = -1  # stamp of the last step handed out
         self.newest_odometry_ns: int | None = None
         self.newest_ball_ns: int | None = None
 
@@ -92,10 +94,19 @@ class InputSync:
         return self._keep(self._balls, ball.stamp_ns, ball)
 
     def latest(self) -> Inputs | None:
-        """The newest odometry with the newest ball pose (None until both arrived)."""
+        """The newest odometry with the newest ball pose (None until both arrived, and until
+        odometry newer than the last step's arrives).
+
+        Raises:
+            FrameError: as pair(); that odometry is used up all the same.
+        """
         if self.exact or not (self._odometry and self._balls):
             return None
-        return pair(self._odometry[max(self._odometry)], self._balls[max(self._balls)])
+        stamp_ns = max(self._odometry)
+        if stamp_ns <= self._last_ns:
+            return None
+        self._last_ns = stamp_ns
+        return pair(self._odometry[stamp_ns], self._balls[max(self._balls)])
 
     def oldest_input_ns(self) -> int | None:
         """Stamp of the older of the newest odometry and the newest ball pose (None until both

@@ -20,6 +20,7 @@ from pathlib import Path
 import numpy as np
 from geometry_msgs.msg import Twist, TwistStamped
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
+from rclpy.serialization import deserialize_message
 
 from lfd_learner.command import Command
 from lfd_learner.controller import Step
@@ -70,8 +71,12 @@ class LearnerNode(ControllerNode):
         self._grace_timer = None
 
         self.decision_publisher = self.create_publisher(Decision, "lfd/decision", TRACE_QOS)
+        self._decision = Decision()  # refilled at every step (messages.decision_msg)
         self.status_publisher = self.create_publisher(MemoryStatus, "lfd/memory", STATUS_QOS)
-        self.create_subscription(self._cmd_type, "cmd_vel", self._on_teacher_command, INPUT_QOS)
+        # Raw: the commands on cmd_vel are decoded only when they can be a demonstration's, not
+        # the learner's own at every step it drives (decoding one costs as much as sending it).
+        self.create_subscription(self._cmd_type, "cmd_vel", self._on_teacher_command, INPUT_QOS,
+                                 raw=True)
         self.create_service(ApplyCritique, "~/apply_critique", self._on_apply_critique)
         self._publish_status()
 
@@ -79,7 +84,8 @@ class LearnerNode(ControllerNode):
 
     def on_step(self, step: Step, episode: Episode | None) -> None:
         episode_id = episode.episode_id if episode else 0
-        self.decision_publisher.publish(decision_msg(step, episode_id, self.memory.revision))
+        self.decision_publisher.publish(decision_msg(step, episode_id, self.memory.revision,
+                                                     self._decision))
         if episode is not None:
             self._traces[episode.episode_id][1].append(step)
 
@@ -114,7 +120,10 @@ class LearnerNode(ControllerNode):
             if episode.end_ns is not None and self._demonstration_complete():
                 self._finish_demonstration()
 
-    def _on_teacher_command(self, msg: Twist | TwistStamped) -> None:
+    def _on_teacher_command(self, data: bytes) -> None:
+        if self._driving():
+            return  # the learner's own command
+        msg: Twist | TwistStamped = deserialize_message(data, self._cmd_type)
         stamp = to_ns(msg.header.stamp) if self.stamped_cmd else self.get_clock().now().nanoseconds
         command = command_from_twist(msg)
         if self._recording is None:

@@ -56,6 +56,12 @@ class Trajectory:
 
 
 def _frozen(array: np.ndarray, dtype: type) -> np.ndarray:
+    """A read-only array of its own. One that already is (another Memory's) is shared, not
+    copied: a memory that differs only in m keeps the very observations, and so its KD-trees
+    (policy.NearestNeighbourPolicy.with_memory)."""
+    if (isinstance(array, np.ndarray) and array.dtype == dtype and array.flags.owndata
+            and not array.flags.writeable):
+        return array
     array = np.array(array, dtype=dtype)
     array.flags.writeable = False
     return array

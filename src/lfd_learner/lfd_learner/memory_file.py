@@ -24,6 +24,7 @@ import json
 import os
 import tempfile
 import zipfile
+import zlib
 from pathlib import Path
 
 import numpy as np
@@ -33,7 +34,8 @@ from lfd_learner.observations import OBSERVATION_NAMES
 
 FORMAT = "lfd-memory"
 VERSION = 1
-_ARRAYS = ("observations", "actions", "trajectory", "step", "m")
+_ARRAYS = {"observations": np.float64, "actions": np.float64, "trajectory": np.int64,
+           "step": np.int64, "m": np.float64}
 _EPOCH = (1980, 1, 1, 0, 0, 0)
 
 
@@ -109,7 +111,8 @@ def load_memory(path: Path) -> Memory:
             }
     except FileNotFoundError:
         raise MemoryFileError(f"{path}: no such memory file") from None
-    except (zipfile.BadZipFile, OSError, ValueError, EOFError) as error:
+    except (zipfile.BadZipFile, zlib.error, NotImplementedError, OSError, ValueError,
+            EOFError) as error:  # what zipfile and numpy raise for damaged or odd archives
         raise MemoryFileError(f"{path}: not a readable {FORMAT} file: {error}") from None
     try:
         header = json.loads(str(arrays.pop("header")[()]))
@@ -123,7 +126,13 @@ def load_memory(path: Path) -> Memory:
     if (header.get("observation_names") != list(OBSERVATION_NAMES)
             or header.get("action_names") != list(ACTION_NAMES)):
         raise MemoryFileError(f"{path}: observations or actions are not the ones this learner uses")
+    for name, dtype in _ARRAYS.items():
+        if arrays[name].dtype != dtype:
+            raise MemoryFileError(f"{path}: member {name} is {arrays[name].dtype}, "
+                                  f"expected {np.dtype(dtype)}")
+    if type(header.get("revision")) is not int:
+        raise MemoryFileError(f"{path}: header revision {header.get('revision')!r} is not an integer")
     try:
-        return Memory(header["lookup"], revision=int(header["revision"]), **arrays)
+        return Memory(header["lookup"], revision=header["revision"], **arrays)
     except (KeyError, ValueError, TypeError) as error:
         raise MemoryFileError(f"{path}: inconsistent memory: {error}") from None

@@ -2,6 +2,9 @@
 
 from __future__ import annotations
 
+import struct
+
+import numpy as np
 from builtin_interfaces.msg import Time
 from geometry_msgs.msg import PoseStamped, Twist, TwistStamped
 from nav_msgs.msg import Odometry as OdometryMsg
@@ -33,11 +36,78 @@ def ball_from_msg(msg: PoseStamped) -> BallPose:
                     msg.pose.position.y)
 
 
+# The inputs straight from their serialized bytes. rclpy takes about 100 us to turn a serialized
+# Odometry into its message classes (every nested message is built twice), more than the rest
+# of a control step; the few fields a step needs are read from the bytes in a few microseconds,
+# with the same values. Plain CDR (XCDR1, either byte order: what ROS 2's middlewares send);
+# for any other encapsulation these give None and the caller lets rclpy decode the message.
+
+_CDR_BYTE_ORDER = {b"\x00\x00": ">", b"\x00\x01": "<"}  # encapsulation id: CDR_BE, CDR_LE
+_PAYLOAD = 4  # the encapsulation header; alignment counts from the end of it
+
+
+def _aligned(offset: int, alignment: int) -> int:
+    return -(-offset // alignment) * alignment
+
+
+def _cdr_string(data: bytes, order: str, offset: int) -> tuple[str, int]:
+    """The string at offset (of the payload) and the offset after it."""
+    offset = _aligned(offset, 4)
+    (length,) = struct.unpack_from(order + "I", data, _PAYLOAD + offset)  # with its NUL
+    start = _PAYLOAD + offset + 4
+    return data[start : start + length - 1].decode(), offset + 4 + length
+
+
+def _cdr_header(data: bytes) -> tuple[str, int, str, int] | None:
+    """(byte order, stamp in ns, frame_id, payload offset after it) of a message that begins with
+    a std_msgs/Header; None if it is not plain CDR."""
+    order = _CDR_BYTE_ORDER.get(bytes(data[:2]))
+    if order is None:
+        return None
+    sec, nanosec = struct.unpack_from(order + "iI", data, _PAYLOAD)
+    frame_id, offset = _cdr_string(data, order, 8)
+    return order, sec * 1_000_000_000 + nanosec, frame_id, offset
+
+
+def _cdr_doubles(data: bytes, order: str, offset: int, count: int) -> tuple[float, ...]:
+    return struct.unpack_from(f"{order}{count}d", data, _PAYLOAD + _aligned(offset, 8))
+
+
+def odometry_from_cdr(data: bytes) -> Odometry | None:
+    """odometry_from_msg of a serialized nav_msgs/Odometry (None: not plain CDR)."""
+    header = _cdr_header(data)
+    if header is None:
+        return None
+    order, stamp_ns, frame_id, offset = header
+    child_frame_id, offset = _cdr_string(data, order, offset)
+    x, y, _, qx, qy, qz, qw = _cdr_doubles(data, order, offset, 7)  # pose.pose
+    return Odometry(stamp_ns, frame_id, child_frame_id, Pose2D(x, y, yaw_from_quaternion(qx, qy, qz, qw)))
+
+
+def ball_from_cdr(data: bytes) -> BallPose | None:
+    """ball_from_msg of a serialized geometry_msgs/PoseStamped (None: not plain CDR)."""
+    header = _cdr_header(data)
+    if header is None:
+        return None
+    order, stamp_ns, frame_id, offset = header
+    x, y = _cdr_doubles(data, order, offset, 2)  # pose.position
+    return BallPose(stamp_ns, frame_id, x, y)
+
+
 def twist_from_command(command: Command) -> Twist:
     twist = Twist()
+    set_twist(twist, command)
+    return twist
+
+
+def set_twist(twist: Twist, command: Command) -> None:
+    """Fill a Twist in place: refilling one message costs a tenth of building a new one."""
     twist.linear.x = float(command.v)
     twist.angular.z = float(command.omega)
-    return twist
+
+
+def set_time(stamp: Time, ns: int) -> None:
+    stamp.sec, stamp.nanosec = divmod(ns, 1_000_000_000)
 
 
 def command_from_twist(msg: Twist | TwistStamped) -> Command:
@@ -46,14 +116,29 @@ def command_from_twist(msg: Twist | TwistStamped) -> Command:
     return Command(twist.linear.x, twist.angular.z)
 
 
-def decision_msg(step: Step, episode_id: int, memory_revision: int) -> Decision:
-    msg = Decision()
-    msg.header.stamp = to_time(step.stamp_ns)
+def decision_msg(step: Step, episode_id: int, memory_revision: int,
+                 msg: Decision | None = None) -> Decision:
+    """The Decision of a step, filled into msg if given: a node that publishes one at every step
+    refills one message, as building it anew costs several times the filling."""
+    msg = Decision() if msg is None else msg
+    set_time(msg.header.stamp, step.stamp_ns)
     msg.episode_id = episode_id
     msg.step = step.index
     msg.memory_revision = memory_revision
-    msg.observation = [float(value) for value in step.observation]
+    msg.observation = np.asarray(step.observation, dtype=np.float64)
     msg.datapoint = list(step.datapoints)
     msg.distance = [float(value) for value in step.distances]
-    msg.command = twist_from_command(step.command)
+    set_twist(msg.command, step.command)
     return msg
+
+
+def step_from_decision(msg: Decision) -> Step:
+    """The step a Decision reports (the inverse of decision_msg)."""
+    return Step(
+        stamp_ns=to_ns(msg.header.stamp),
+        index=msg.step,
+        observation=np.array(msg.observation, dtype=np.float64),
+        command=command_from_twist(msg.command),
+        datapoints=tuple(int(j) for j in msg.datapoint),
+        distances=tuple(float(value) for value in msg.distance),
+    )

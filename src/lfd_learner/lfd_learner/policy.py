@@ -22,6 +22,14 @@ class Action:
     distances: tuple[float, ...] = ()
 
 
+def _selector(dims: tuple[int, ...]) -> slice | list[int]:
+    """What picks a group's dimensions out of an observation: a slice when they are contiguous
+    (as in both lookups), since a slice is a view, several times cheaper than an index list."""
+    if dims == tuple(range(dims[0], dims[-1] + 1)):
+        return slice(dims[0], dims[-1] + 1)
+    return list(dims)
+
+
 class NearestNeighbourPolicy:
     """1-NN over a memory, one lookup per group."""
 
@@ -29,7 +37,7 @@ class NearestNeighbourPolicy:
         if len(memory) == 0:
             raise ValueError("the memory is empty: demonstrate the task first")
         self.memory = memory
-        self._dims = [list(group.observation_dims) for group in memory.groups]
+        self._dims = [_selector(group.observation_dims) for group in memory.groups]
         self._indexes = indexes or [
             ScaledNearestNeighbour(memory.normalized(memory.observations)[:, dims])
             for dims in self._dims

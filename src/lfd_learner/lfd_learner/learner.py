@@ -1,0 +1,126 @@
+"""The learner of the paper with no transport: its memory M, the policy pi = NN(o, M) it drives
+with, the traces of the episodes it drove, and the update M' = U(M, g) of a critique.
+
+The learner node (learner_node.py) and the headless experiment both run this class, so that the
+same episodes and critiques give the same memory whichever runs it.
+"""
+
+from __future__ import annotations
+
+from collections import OrderedDict
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+
+from lfd_learner.command import Limits
+from lfd_learner.controller import Controller, Step
+from lfd_learner.critique_update import Change, CritiquedStep, CritiqueError, critique_update
+from lfd_learner.demonstration import DemonstrationRecorder
+from lfd_learner.inputs import Inputs
+from lfd_learner.memory import Memory
+from lfd_learner.policy import NearestNeighbourPolicy
+
+
+@dataclass
+class Trace:
+    """The steps the learner took in one episode, and the stamp of the episode's last state."""
+
+    steps: list[Step] = field(default_factory=list)
+    end_ns: int | None = None
+
+    def critiquable(self) -> dict[int, Step]:
+        """The steps a critique can label, by index: those before the last state."""
+        return {step.index: step for step in self.steps
+                if self.end_ns is not None and step.stamp_ns < self.end_ns}
+
+
+class Learner:
+    def __init__(self, memory: Memory, limits: Limits, dt: float, *, kappa: float = 0.1,
+                 cap: float = 1.0, traces_kept: int = 500) -> None:
+        self.limits = limits
+        self.dt = dt
+        self.kappa = kappa
+        self.cap = cap
+        self.traces_kept = traces_kept
+        self.controller = Controller(None, limits, dt)
+        self.memory = memory
+        self.use(memory)
+        self._traces: OrderedDict[int, Trace] = OrderedDict()
+
+    def use(self, memory: Memory) -> None:
+        """Drive with this memory from now on (the KD-trees are kept when only m changed)."""
+        policy = self.controller.policy
+        if not len(memory):
+            policy = None
+        elif isinstance(policy, NearestNeighbourPolicy):
+            policy = policy.with_memory(memory)
+        else:
+            policy = NearestNeighbourPolicy(memory)
+        self.memory = memory
+        self.controller.policy = policy
+
+    # Executions ---------------------------------------------------------------------------
+
+    def begin_episode(self, episode_id: int) -> None:
+        """An episode the learner drives starts: a fresh controller and trace."""
+        self.controller.reset()
+        self._traces[episode_id] = Trace()
+        while len(self._traces) > self.traces_kept:
+            self._traces.popitem(last=False)
+
+    def step(self, episode_id: int | None, inputs: Inputs) -> Step:
+        """Drive one step (see Controller.step), kept in the episode's trace."""
+        step = self.controller.step(inputs.stamp_ns, inputs.robot, inputs.ball_x, inputs.ball_y)
+        if episode_id in self._traces:
+            self._traces[episode_id].steps.append(step)
+        return step
+
+    def end_episode(self, episode_id: int, end_ns: int) -> None:
+        if episode_id in self._traces:
+            self._traces[episode_id].end_ns = end_ns
+
+    def add_trace(self, episode_id: int, steps: Sequence[Step], end_ns: int) -> None:
+        """The trace of an execution this learner's memory drove elsewhere (e.g. read from a
+        bag's decisions), so that its critique can be applied here."""
+        self._traces[episode_id] = Trace(list(steps), end_ns)
+
+    # Demonstrations -----------------------------------------------------------------------
+
+    def recorder(self) -> DemonstrationRecorder:
+        """A recorder for a demonstration under this learner's limits and control period."""
+        return DemonstrationRecorder(self.limits, self.dt)
+
+    def with_demonstration(self, episode_id: int, recorder: DemonstrationRecorder,
+                           end_ns: int) -> Memory:
+        """M with the demonstration of an episode (its steps before end_ns) added."""
+        return self.memory.with_demonstration(episode_id, recorder.trajectory(end_ns))
+
+    # Critique -----------------------------------------------------------------------------
+
+    def critique(self, episode_id: int, steps: Sequence[int],
+                 labels: Sequence[float]) -> tuple[Memory, list[Change]]:
+        """Eq. 3 over per-step labels of an episode this learner drove; the updated memory is
+        returned, not used (use() it once it is safely stored).
+
+        Raises:
+            CritiqueError: the request cannot be applied; nothing changed.
+        """
+        trace = self._traces.get(episode_id)
+        if trace is None:
+            raise CritiqueError(f"episode {episode_id} is not one this learner drove "
+                                f"(it keeps the last {self.traces_kept})")
+        if trace.end_ns is None:
+            raise CritiqueError(f"episode {episode_id} has not ended")
+        if not steps:
+            raise CritiqueError("no steps to critique")
+        if len(steps) != len(labels):
+            raise CritiqueError(f"{len(steps)} steps but {len(labels)} labels")
+        if len(set(steps)) != len(steps):
+            raise CritiqueError("a step is labelled more than once")
+        by_index = trace.critiquable()
+        unknown = [i for i in steps if i not in by_index]
+        if unknown:
+            raise CritiqueError(f"episode {episode_id} has steps 0-{len(by_index) - 1}; "
+                                f"no step {unknown[0]}")
+        critiqued = [CritiquedStep(by_index[i].observation, by_index[i].datapoints, float(g))
+                     for i, g in sorted(zip(steps, labels, strict=True))]
+        return critique_update(self.memory, critiqued, self.kappa, self.cap)

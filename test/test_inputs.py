@@ -1,0 +1,195 @@
+"""Pairing odometry and ball poses into control steps (exact and latest), ball frames, and the
+inputs read from their serialized bytes."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+from geometry_msgs.msg import PoseStamped
+from lfd_learner.geometry import Pose2D
+from lfd_learner.inputs import BallPose, FrameError, Inputs, InputSync, Odometry, pair
+from lfd_learner.messages import ball_from_cdr, ball_from_msg, odometry_from_cdr, odometry_from_msg
+from nav_msgs.msg import Odometry as OdometryMsg
+from rclpy.serialization import serialize_message
+from rosbags.typesys import Stores, get_typestore
+
+ROBOT = Pose2D(1.0, 2.0, math.pi / 2)
+
+
+def odometry(stamp_ns: int, pose: Pose2D = ROBOT) -> Odometry:
+    return Odometry(stamp_ns, "odom", "base_link", pose)
+
+
+def ball(stamp_ns: int, x: float = 3.0, y: float = 4.0, frame_id: str = "odom") -> BallPose:
+    return BallPose(stamp_ns, frame_id, x, y)
+
+
+def test_a_ball_in_the_odometry_frame_is_taken_as_it_is() -> None:
+    assert pair(odometry(5), ball(5)) == Inputs(5, ROBOT, 3.0, 4.0)
+
+
+def test_a_ball_in_the_robot_frame_is_moved_into_the_odometry_frame() -> None:
+    # The robot at (1, 2) faces +y: 1 m ahead and 0.5 m to its left is (0.5, 3) in odom.
+    inputs = pair(odometry(5), ball(5, 1.0, 0.5, frame_id="base_link"))
+    assert (inputs.ball_x, inputs.ball_y) == pytest.approx((0.5, 3.0), abs=1e-12)
+    assert inputs.robot == ROBOT
+
+
+def test_a_ball_in_another_frame_is_refused_with_the_frames_named() -> None:
+    with pytest.raises(FrameError, match=r"'map'.*'odom'.*'base_link'"):
+        pair(odometry(5), ball(5, frame_id="map"))
+
+
+@pytest.mark.parametrize("ball_first", [False, True])
+def test_exact_pairs_the_same_stamp_whichever_arrives_first(ball_first: bool) -> None:
+    sync = InputSync(exact=True)
+    adds = [lambda: sync.add_odometry(odometry(40)), lambda: sync.add_ball(ball(40))]
+    if ball_first:
+        adds.reverse()
+    assert adds[0]() is None
+    assert adds[1]() == Inputs(40, ROBOT, 3.0, 4.0)
+    assert sync.latest() is None  # exact mode only hands out steps as they complete
+
+
+def test_exact_waits_for_the_matching_stamp() -> None:
+    sync = InputSync(exact=True)
+    assert sync.add_odometry(odometry(40)) is None
+    assert sync.add_odometry(odometry(80)) is None
+    assert sync.add_ball(ball(80)) == Inputs(80, ROBOT, 3.0, 4.0)
+    # 40 is older than the step just handed out: its ball, arriving late, makes no step.
+    assert sync.add_ball(ball(40)) is None
+
+
+def test_exact_uses_each_stamp_once() -> None:
+    sync = InputSync(exact=True)
+    sync.add_odometry(odometry(40))
+    assert sync.add_ball(ball(40)) is not None
+    assert sync.add_ball(ball(40)) is None
+    assert sync.add_odometry(odometry(40)) is None
+
+
+def test_exact_keeps_a_bounded_number_of_unpaired_inputs() -> None:
+    sync = InputSync(exact=True)
+    for stamp in range(1, 201):
+        assert sync.add_odometry(odometry(stamp)) is None
+    # The oldest unpaired odometry was dropped, the newest are still waiting for their ball.
+    assert sync.add_ball(ball(1)) is None
+    assert sync.add_ball(ball(200)) == Inputs(200, ROBOT, 3.0, 4.0)
+
+
+def test_exact_refuses_a_ball_in_another_frame_when_its_step_completes() -> None:
+    sync = InputSync(exact=True)
+    sync.add_odometry(odometry(40))
+    with pytest.raises(FrameError):
+        sync.add_ball(ball(40, frame_id="map"))
+    assert sync.add_ball(ball(40)) is None  # the stamp was used up; no step on it
+    sync.add_odometry(odometry(80))
+    assert sync.add_ball(ball(80)) is not None
+
+
+def test_latest_pairs_the_newest_of_each() -> None:
+    sync = InputSync(exact=False)
+    assert sync.latest() is None
+    assert sync.add_odometry(odometry(40)) is None
+    assert sync.latest() is None  # no ball yet
+    assert sync.add_ball(ball(30, 1.0, 1.0)) is None
+    assert sync.latest() == Inputs(40, ROBOT, 1.0, 1.0)
+    other = Pose2D(0.0, 0.0, 0.0)
+    sync.add_odometry(odometry(80, other))
+    sync.add_odometry(odometry(60))  # older than the newest: ignored
+    sync.add_ball(ball(70, 2.0, 2.0))
+    assert sync.latest() == Inputs(80, other, 2.0, 2.0)
+
+
+def test_latest_takes_one_step_per_odometry() -> None:
+    sync = InputSync(exact=False)
+    sync.add_odometry(odometry(40))
+    sync.add_ball(ball(40))
+    assert sync.latest() is not None
+    assert sync.latest() is None  # the robot state was acted on already
+    sync.add_ball(ball(80, 1.0, 1.0))
+    assert sync.latest() is None  # a new ball alone does not make a new robot state
+    sync.add_odometry(odometry(120))
+    assert sync.latest() == Inputs(120, ROBOT, 1.0, 1.0)
+
+
+def test_latest_refuses_a_ball_in_another_frame() -> None:
+    sync = InputSync(exact=False)
+    sync.add_odometry(odometry(40))
+    sync.add_ball(ball(40, frame_id="camera"))
+    with pytest.raises(FrameError, match="camera"):
+        sync.latest()
+    assert sync.latest() is None  # no retry on the same odometry
+    sync.add_odometry(odometry(80))
+    sync.add_ball(ball(80))
+    assert sync.latest() == Inputs(80, ROBOT, 3.0, 4.0)
+
+
+@pytest.mark.parametrize("exact", [True, False])
+def test_freshness_is_the_older_of_the_newest_odometry_and_ball(exact: bool) -> None:
+    sync = InputSync(exact=exact)
+    assert sync.oldest_input_ns() is None
+    sync.add_odometry(odometry(100))
+    assert sync.oldest_input_ns() is None
+    sync.add_ball(ball(40))
+    assert sync.oldest_input_ns() == 40
+    sync.add_ball(ball(160))
+    assert sync.oldest_input_ns() == 100
+    sync.add_odometry(odometry(20))  # late and old: freshness does not go back
+    assert sync.oldest_input_ns() == 100
+
+
+def odometry_message(rng: np.random.Generator, frame_id: str, child_frame_id: str) -> OdometryMsg:
+    msg = OdometryMsg()
+    msg.header.stamp.sec, msg.header.stamp.nanosec = (int(rng.integers(0, 2**31)),
+                                                      int(rng.integers(0, 10**9)))
+    msg.header.frame_id, msg.child_frame_id = frame_id, child_frame_id
+    p = msg.pose.pose
+    p.position.x, p.position.y, p.position.z = rng.normal(size=3)
+    p.orientation.x, p.orientation.y, p.orientation.z, p.orientation.w = rng.normal(size=4)
+    msg.pose.covariance = rng.normal(size=36)
+    msg.twist.twist.linear.x = rng.normal()
+    return msg
+
+
+def ball_message(rng: np.random.Generator, frame_id: str) -> PoseStamped:
+    msg = PoseStamped()
+    msg.header.stamp.sec, msg.header.stamp.nanosec = (int(rng.integers(0, 2**31)),
+                                                      int(rng.integers(0, 10**9)))
+    msg.header.frame_id = frame_id
+    msg.pose.position.x, msg.pose.position.y, msg.pose.position.z = rng.normal(size=3)
+    return msg
+
+
+def test_inputs_read_from_their_bytes_equal_the_decoded_messages() -> None:
+    """Every frame-name length up to 9 puts the fields after it at every alignment."""
+    rng = np.random.default_rng(0)
+    for first in range(10):
+        for second in range(10):
+            odometry = odometry_message(rng, "o" * first, "b" * second)
+            assert odometry_from_cdr(serialize_message(odometry)) == odometry_from_msg(odometry)
+        ball = ball_message(rng, "f" * first)
+        assert ball_from_cdr(serialize_message(ball)) == ball_from_msg(ball)
+
+
+def test_big_endian_cdr_is_read_too() -> None:
+    """Big-endian bytes from rosbags' serializer (rclpy only writes little-endian)."""
+    store = get_typestore(Stores.ROS2_JAZZY)
+    rng = np.random.default_rng(1)
+    odometry, ball = odometry_message(rng, "odom", "base_link"), ball_message(rng, "base_link")
+    cases = ((odometry, "nav_msgs/msg/Odometry", odometry_from_cdr, odometry_from_msg),
+             (ball, "geometry_msgs/msg/PoseStamped", ball_from_cdr, ball_from_msg))
+    for msg, typename, from_cdr, from_msg in cases:
+        same = store.deserialize_cdr(bytes(serialize_message(msg)), typename)
+        big = bytes(store.serialize_cdr(same, typename, little_endian=False))
+        assert big[:2] == b"\x00\x00"
+        assert from_cdr(big) == from_msg(msg)
+
+
+def test_other_encodings_are_left_to_rclpy() -> None:
+    data = bytearray(serialize_message(ball_message(np.random.default_rng(2), "odom")))
+    data[1] = 0x07  # XCDR2 little-endian: alignment rules differ
+    assert ball_from_cdr(bytes(data)) is None
+    assert odometry_from_cdr(bytes(data)) is None

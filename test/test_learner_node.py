@@ -1,0 +1,628 @@
+"""The learner node over real DDS: the learner runs as a process (as `ros2 run` starts it) and
+a node of the test stands in for its world, publishing /clock, episodes, odometry and ball
+poses and taking the commands, decisions and memory status; for a demonstration, the real
+simulator and teacher run with it.
+
+Most tests run on sim time that the test advances one step at a time, publishing /clock at
+each step's stamp: the learner's inputs are then never stale, and every step's answer is
+awaited before the next step, so what is checked is exact (each command, each decision, the
+memory file's bytes) and does not depend on the machine's load. Decisions are compared with
+the pure pipeline (Controller over NearestNeighbourPolicy) fed the same inputs. The one timing
+requirement, the stop on stale inputs, runs on the wall clock (see its test).
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from collections.abc import Iterator, Sequence
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+import pytest
+from geometry_msgs.msg import PoseStamped, Twist, TwistStamped
+from lfd_experiment.graph import NodeProcess, node_process, ros_arguments
+from lfd_learner.command import STOP, Command, Limits
+from lfd_learner.controller import Controller, NonFiniteObservation, Step
+from lfd_learner.controller_node import EPISODE_QOS, INPUT_QOS
+from lfd_learner.critique_update import CritiquedStep, critique_update
+from lfd_learner.geometry import Pose2D, quaternion_from_yaw
+from lfd_learner.inputs import Inputs, pair
+from lfd_learner.learner_node import STATUS_QOS
+from lfd_learner.memory import OMEGA, Memory, Trajectory, V
+from lfd_learner.memory_file import load_memory, memory_bytes, save_memory
+from lfd_learner.messages import ball_from_msg, command_from_twist, odometry_from_msg, to_ns, to_time
+from lfd_learner.observations import ObservationTracker
+from lfd_learner.policy import NearestNeighbourPolicy
+from nav_msgs.msg import Odometry as OdometryMsg
+from rclpy.node import Node
+from rclpy.qos import QoSProfile
+from ros_helpers import call_service, spinning_node, wait_for
+from rosgraph_msgs.msg import Clock
+from std_srvs.srv import SetBool
+
+from lfd_msgs.msg import Decision, EpisodeEvent, MemoryStatus
+from lfd_msgs.srv import ApplyCritique, Reset
+
+REPO = Path(__file__).resolve().parents[1]
+PARAMETERS = REPO / "config" / "lfd.yaml"
+DT = 0.04  # config/lfd.yaml: control_rate 25 Hz
+DT_NS = 40_000_000
+LIMITS = Limits()
+TIMEOUT = 30.0  # s to wait for anything over DDS: generous, as the machine is shared
+RECEIVED = QoSProfile(depth=10_000)
+
+
+@dataclass(frozen=True)
+class State:
+    """One step's inputs as the world gives them."""
+
+    robot: Pose2D
+    ball_x: float
+    ball_y: float
+    frame_id: str = "odom"
+
+
+def states(count: int, seed: int = 0) -> list[State]:
+    """A smooth made-up run: the robot curving forward, the ball rolling towards it."""
+    rng = np.random.default_rng(seed)
+    a, b = rng.uniform(0.5, 1.5, 2)
+    return [State(Pose2D(0.04 * i, 0.3 * math.sin(0.05 * a * i), 0.4 * math.sin(0.04 * b * i)),
+                  3.0 - 0.03 * i, 1.5 - 0.02 * a * i) for i in range(count)]
+
+
+def synthetic_memory(seed: int = 1) -> Memory:
+    """A memory of three demonstrations over runs like states(), with actions within the limits."""
+    rng = np.random.default_rng(seed)
+    demonstrations = []
+    for trajectory_id in (1, 2, 3):
+        tracker = ObservationTracker()
+        run = states(60, seed + trajectory_id)
+        observations = np.array([tracker.observe(s.robot, s.ball_x, s.ball_y) for s in run])
+        actions = np.zeros((len(run), 2))
+        actions[:, OMEGA] = rng.uniform(-0.28, 0.28, len(run))
+        actions[:, V] = rng.uniform(-0.05, 0.12, len(run))
+        demonstrations.append((trajectory_id, Trajectory(observations, actions)))
+    return Memory.from_demonstrations(demonstrations)
+
+
+def messages(stamp_ns: int, state: State) -> tuple[OdometryMsg, PoseStamped]:
+    odometry = OdometryMsg()
+    odometry.header.stamp = to_time(stamp_ns)
+    odometry.header.frame_id = "odom"
+    odometry.child_frame_id = "base_link"
+    odometry.pose.pose.position.x, odometry.pose.pose.position.y = state.robot.x, state.robot.y
+    o = odometry.pose.pose.orientation
+    o.x, o.y, o.z, o.w = quaternion_from_yaw(state.robot.theta)
+    ball = PoseStamped()
+    ball.header.stamp = to_time(stamp_ns)
+    ball.header.frame_id = state.frame_id
+    ball.pose.position.x, ball.pose.position.y = state.ball_x, state.ball_y
+    ball.pose.orientation.w = 1.0
+    return odometry, ball
+
+
+def stamp_of(episode_start_ns: int, i: int) -> int:
+    return episode_start_ns + i * DT_NS
+
+
+class World:
+    """The learner's world, played by the test node."""
+
+    def __init__(self, node: Node, stamped: bool = True) -> None:
+        self.node = node
+        self.stamped = stamped
+        self.clock = node.create_publisher(Clock, "/clock", QoSProfile(depth=10))
+        self.episodes = node.create_publisher(EpisodeEvent, "lfd/episode", EPISODE_QOS)
+        self.odom = node.create_publisher(OdometryMsg, "odom", INPUT_QOS)
+        self.ball = node.create_publisher(PoseStamped, "ball", INPUT_QOS)
+        # (stamp, command) in arrival order; the stamp is None for plain Twist
+        self.commands: list[tuple[int | None, Command]] = []
+        self.decisions: list[Decision] = []
+        self.statuses: list[MemoryStatus] = []
+        self.outputs = (
+            node.create_subscription(TwistStamped if stamped else Twist, "cmd_vel", self._on_command,
+                                     RECEIVED),
+            node.create_subscription(Decision, "lfd/decision", self.decisions.append, RECEIVED),
+        )
+        node.create_subscription(MemoryStatus, "lfd/memory", self.statuses.append, STATUS_QOS)
+        self.enable_client = node.create_client(SetBool, "/learner/enable")
+        self.critique_client = node.create_client(ApplyCritique, "/learner/apply_critique")
+
+    def _on_command(self, msg: TwistStamped | Twist) -> None:
+        self.commands.append((to_ns(msg.header.stamp) if self.stamped else None, command_from_twist(msg)))
+
+    def wait_for_learner(self, revision: int | None = None, sim_time: bool = True) -> MemoryStatus:
+        """Until a learner is up and matched both ways; its (latched) memory status."""
+        status = wait_for(lambda: [s for s in self.statuses
+                                   if revision is None or s.revision == revision], TIMEOUT)
+        assert status, "no memory status from the learner"
+        inputs = (self.odom, self.ball, self.episodes, *((self.clock,) if sim_time else ()))
+        matched = wait_for(lambda: all(p.get_subscription_count() > 0 for p in inputs)
+                           and all(o.get_publisher_count() > 0 for o in self.outputs), TIMEOUT)
+        assert matched, "the learner's inputs and outputs are not matched"
+        return status[-1]
+
+    def wait_for_learner_gone(self) -> None:
+        """Until no learner is matched any more: the next one to match is a new one."""
+        gone = wait_for(lambda: all(o.get_publisher_count() == 0 for o in self.outputs), TIMEOUT)
+        assert gone, "the stopped learner is still matched"
+
+    def publish(self, stamp_ns: int, state: State) -> None:
+        """One step: the clock at the step's stamp, then the odometry and the ball pose."""
+        self.clock.publish(Clock(clock=to_time(stamp_ns)))
+        odometry, ball = messages(stamp_ns, state)
+        self.odom.publish(odometry)
+        self.ball.publish(ball)
+
+    def commands_at(self, stamp_ns: int) -> list[Command]:
+        return [command for stamp, command in list(self.commands) if stamp == stamp_ns]
+
+    def step(self, stamp_ns: int, state: State) -> Command:
+        """Publish a step and wait for its command."""
+        self.publish(stamp_ns, state)
+        commands = wait_for(lambda: self.commands_at(stamp_ns), TIMEOUT)
+        assert commands, f"no command for the step stamped {stamp_ns}"
+        return commands[0]
+
+    def episode_event(self, event: int, episode_id: int, phase: str, start_ns: int,
+                      end_ns: int = 0, steps: int = 0) -> None:
+        msg = EpisodeEvent(event=event, episode_id=episode_id, phase=phase,
+                           start_stamp=to_time(start_ns), end_stamp=to_time(end_ns), steps=steps)
+        if event == EpisodeEvent.END:
+            msg.outcome = EpisodeEvent.OUTCOME_TIMEOUT
+        self.episodes.publish(msg)
+
+    def start_episode(self, episode_id: int, start_ns: int, phase: str = "test") -> None:
+        self.clock.publish(Clock(clock=to_time(start_ns)))
+        self.episode_event(EpisodeEvent.START, episode_id, phase, start_ns)
+
+    def end_episode(self, episode_id: int, start_ns: int, steps: int, phase: str = "test") -> None:
+        """END after `steps` driven steps; the last state (never published) is stamped after them."""
+        self.episode_event(EpisodeEvent.END, episode_id, phase, start_ns,
+                           stamp_of(start_ns, steps), steps)
+
+    def run_episode(self, episode_id: int, start_ns: int, run: Sequence[State]) -> list[Decision]:
+        """A whole episode the learner drives; its decisions."""
+        self.start_episode(episode_id, start_ns)
+        for i, state in enumerate(run):
+            self.step(stamp_of(start_ns, i), state)
+        self.end_episode(episode_id, start_ns, len(run))
+        return self.wait_for_decisions(episode_id, len(run))
+
+    def wait_for_decisions(self, episode_id: int, count: int) -> list[Decision]:
+        def of_episode() -> list[Decision]:
+            return [d for d in list(self.decisions) if d.episode_id == episode_id]
+        assert wait_for(lambda: len(of_episode()) >= count, TIMEOUT), "decisions missing"
+        return of_episode()
+
+    def enable(self, on: bool) -> SetBool.Response:
+        return call_service(self.enable_client, SetBool.Request(data=on), TIMEOUT)
+
+    def critique(self, episode_id: int, steps: Sequence[int], g: Sequence[float]) -> ApplyCritique.Response:
+        request = ApplyCritique.Request(episode_id=episode_id, steps=list(steps), g=list(g))
+        return call_service(self.critique_client, request, TIMEOUT)
+
+
+@pytest.fixture
+def world() -> Iterator[World]:
+    with spinning_node("learner_test") as node:
+        yield World(node)
+
+
+def start_learner(node_processes: list, log_dir: Path, memory_file: Path, name: str = "learner",
+                  **parameters: object) -> NodeProcess:
+    parameters = {"memory_file": str(memory_file), "stamped_cmd": True, "use_sim_time": True,
+                  **parameters}
+    process = node_process("lfd_learner", "learner", name=name, log_dir=log_dir,
+                           arguments=ros_arguments([PARAMETERS], parameters, node_name="learner"))
+    node_processes.append(process.start())
+    return process
+
+
+def saved_memory(tmp_path: Path, memory: Memory | None = None) -> Path:
+    path = tmp_path / "memory.npz"
+    save_memory(memory or synthetic_memory(), path)
+    return path
+
+
+def inputs_of(stamp_ns: int, state: State) -> Inputs:
+    """The inputs the learner takes from a step's messages (the heading through its quaternion)."""
+    odometry, ball = messages(stamp_ns, state)
+    return pair(odometry_from_msg(odometry), ball_from_msg(ball))
+
+
+def expected_steps(memory: Memory, start_ns: int, run: Sequence[State],
+                   controller: Controller | None = None, first: int = 0) -> list[Step | None]:
+    """What the pure pipeline does on the inputs the learner was given (None: no step taken)."""
+    controller = controller or Controller(NearestNeighbourPolicy(memory), LIMITS, DT)
+    steps: list[Step | None] = []
+    for i, state in enumerate(run, first):
+        inputs = inputs_of(stamp_of(start_ns, i), state)
+        try:
+            steps.append(controller.step(inputs.stamp_ns, inputs.robot, inputs.ball_x, inputs.ball_y))
+        except NonFiniteObservation:
+            steps.append(None)
+    return steps
+
+
+def assert_decision_is(decision: Decision, step: Step, episode_id: int, revision: int) -> None:
+    assert to_ns(decision.header.stamp) == step.stamp_ns
+    assert (decision.episode_id, decision.step) == (episode_id, step.index)
+    assert decision.memory_revision == revision
+    assert list(decision.observation) == step.observation.tolist()
+    assert tuple(decision.datapoint) == step.datapoints
+    assert tuple(decision.distance) == step.distances
+    assert command_from_twist(decision.command) == step.command
+
+
+def log_text(process: NodeProcess) -> str:
+    return process.log_path.read_text(errors="replace")
+
+
+# --- Demonstration ---------------------------------------------------------------------------
+
+
+def test_a_demonstration_through_the_simulator_becomes_the_memory_file(
+        world: World, node_processes: list, tmp_path: Path) -> None:
+    """Train episodes in lockstep with the teacher: one datapoint per step, the learner's own
+    observations of the states the simulator published, and deltas that replay to the
+    commands the teacher sent."""
+    memory_file = tmp_path / "memory.npz"
+    common = {"stamped_cmd": True}
+    simulator = {"clock_mode": "lockstep", "initial_conditions": str(REPO / "config/initial_conditions.csv")}
+    for package, executable, parameters in (
+            ("lfd_sim", "simulator", {**common, **simulator}),
+            ("lfd_sim", "teacher", {**common, "use_sim_time": True})):
+        node_processes.append(node_process(
+            package, executable, log_dir=tmp_path,
+            arguments=ros_arguments([PARAMETERS], parameters, node_name=executable)).start())
+    start_learner(node_processes, tmp_path, memory_file)
+    node = world.node
+    ends: list[EpisodeEvent] = []
+    node.create_subscription(EpisodeEvent, "lfd/episode",
+                             lambda m: ends.append(m) if m.event == EpisodeEvent.END else None, EPISODE_QOS)
+    odometry: dict[int, OdometryMsg] = {}
+    balls: dict[int, PoseStamped] = {}
+    for kind, topic, store in ((OdometryMsg, "odom", odometry), (PoseStamped, "ball", balls)):
+        node.create_subscription(kind, topic, lambda m, store=store: store.update({to_ns(m.header.stamp): m}),
+                                 RECEIVED)
+    reset = node.create_client(Reset, "/simulator/reset")
+    assert world.wait_for_learner().datapoints == 0
+    assert wait_for(lambda: node.count_subscribers("/odom") >= 3 and node.count_publishers("/cmd_vel") >= 2,
+                    TIMEOUT), "teacher or learner missing"
+
+    def run(phase: str, index: int) -> EpisodeEvent:
+        response = call_service(reset, Reset.Request(phase=phase, set="train", index=index), TIMEOUT)
+        assert response.success, response.message
+        end = wait_for(lambda: [e for e in ends if e.episode_id == response.episode_id], TIMEOUT)
+        assert end, f"episode {response.episode_id} did not end"
+        return end[0]
+
+    # A first episode the teacher drives for itself (the learner does not record it): by its
+    # end every node has seen the others' messages, so the train episodes lose none.
+    run("teacher", 2)
+    episodes = [run("train", 0), run("train", 1)]
+    total = sum(e.steps for e in episodes)
+    assert all(e.steps > 0 for e in episodes)
+    status = wait_for(lambda: [s for s in world.statuses if s.datapoints == total], TIMEOUT)
+    assert status, f"memory status never reported {total} datapoints: {world.statuses[-1:]}"
+    assert (status[-1].trajectories, status[-1].last_trajectory) == (2, episodes[-1].episode_id)
+
+    memory = load_memory(memory_file)
+    assert len(memory) == total
+    teacher = {stamp: command for stamp, command in list(world.commands)}
+    offset = 0
+    for episode in episodes:
+        rows = slice(offset, offset + episode.steps)
+        offset += episode.steps
+        assert memory.trajectory[rows].tolist() == [episode.episode_id] * episode.steps
+        assert memory.step[rows].tolist() == list(range(episode.steps))
+        stamps = sorted(s for s in odometry if to_ns(episode.start_stamp) <= s < to_ns(episode.end_stamp))
+        assert len(stamps) == episode.steps
+        tracker = ObservationTracker()
+        observed = []
+        for stamp in stamps:
+            inputs = pair(odometry_from_msg(odometry[stamp]), ball_from_msg(balls[stamp]))
+            observed.append(tracker.observe(inputs.robot, inputs.ball_x, inputs.ball_y))
+        np.testing.assert_array_equal(memory.observations[rows], observed)
+        replayed = np.cumsum(memory.actions[rows], axis=0)
+        sent = np.array([[teacher[s].omega, teacher[s].v] for s in stamps])
+        np.testing.assert_allclose(replayed, sent, rtol=0, atol=1e-9)
+    np.testing.assert_array_equal(memory.m, np.ones((total, 2)))
+
+
+# --- Driving ----------------------------------------------------------------------------------
+
+
+def test_every_step_gets_one_command_and_the_decision_of_the_pure_pipeline(
+        world: World, node_processes: list, tmp_path: Path) -> None:
+    memory = synthetic_memory()
+    start_learner(node_processes, tmp_path, saved_memory(tmp_path, memory))
+    status = world.wait_for_learner()
+    assert (status.datapoints, status.revision, status.lookup) == (len(memory), 0, "grouped")
+    run = states(40)
+    # Some steps give the ball in the robot's frame: the learner moves it into odom itself.
+    for i in range(10, 20):
+        s = run[i]
+        c, sn = math.cos(s.robot.theta), math.sin(s.robot.theta)
+        dx, dy = s.ball_x - s.robot.x, s.ball_y - s.robot.y
+        run[i] = State(s.robot, c * dx + sn * dy, -sn * dx + c * dy, "base_link")
+    start_ns = 10_000_000_000
+    world.start_episode(7, start_ns)
+    for i, state in enumerate(run):
+        world.step(stamp_of(start_ns, i), state)
+    sentinel = stamp_of(start_ns, len(run))
+    world.step(sentinel, states(41)[-1])  # every command for the steps before it is in now
+    decisions = world.wait_for_decisions(7, len(run) + 1)
+
+    expected = expected_steps(memory, start_ns, run)
+    for i, step in enumerate(expected):
+        assert world.commands_at(stamp_of(start_ns, i)) == [step.command], f"step {i}"
+        assert_decision_is(decisions[i], step, 7, 0)
+    assert len({d.step for d in decisions}) == len(decisions)
+    assert any(step.command != STOP for step in expected)
+
+
+def test_without_stamped_cmd_each_step_gets_one_plain_twist(node_processes: list, tmp_path: Path) -> None:
+    memory = synthetic_memory()
+    start_learner(node_processes, tmp_path, saved_memory(tmp_path, memory), stamped_cmd=False)
+    with spinning_node("learner_plain_test") as node:
+        world = World(node, stamped=False)
+        world.wait_for_learner()
+        run, start_ns = states(12), 5_000_000_000
+        world.start_episode(1, start_ns)
+        for i, state in enumerate(run):
+            world.publish(stamp_of(start_ns, i), state)
+            assert wait_for(lambda i=i: len(world.commands) > i, TIMEOUT), f"no command for step {i}"
+        world.wait_for_decisions(1, len(run))
+        expected = expected_steps(memory, start_ns, run)
+        assert [command for _, command in world.commands] == [step.command for step in expected]
+
+
+def test_stale_inputs_stop_the_robot_within_two_control_periods(
+        world: World, node_processes: list, tmp_path: Path) -> None:
+    """On the wall clock: inputs at the control rate, then none. The stop is judged on the
+    learner's own clock, the stamp of its zero commands (stamped_cmd): it must not come while
+    the inputs are fresh, and must come within two control periods after they went stale
+    (input_timeout, default two periods, after the last input). Its control timer ticks once a
+    period, so on an idle machine the first zero command comes within one period; SLACK allows
+    for the timer callback being late when the shared machine is loaded."""
+    slack_ns = 300_000_000
+    timeout_ns = 2 * DT_NS  # input_timeout's default
+    start_learner(node_processes, tmp_path, saved_memory(tmp_path), use_sim_time=False,
+                  follow_episodes=False)
+    world.wait_for_learner(sim_time=False)
+    stamps = []
+    next_time = time.monotonic()
+    for state in states(50):
+        stamps.append(world.node.get_clock().now().nanoseconds)
+        world.publish(stamps[-1], state)
+        next_time += DT
+        time.sleep(max(0.0, next_time - time.monotonic()))  # the control rate, not a wait
+    last = stamps[-1]
+    assert wait_for(lambda: world.commands_at(last), TIMEOUT), "the last step got no command"
+
+    def stops() -> list[tuple[int, Command]]:
+        return [(stamp, command) for stamp, command in list(world.commands)
+                if stamp > last and stamp not in stamps]
+
+    assert wait_for(lambda: len(stops()) >= 3, TIMEOUT), "no zero commands after the inputs stopped"
+    assert all(command == STOP for _, command in stops())
+    first = stops()[0][0]
+    assert first - last > timeout_ns, "stopped while the inputs were still fresh"
+    late_ns = first - (last + timeout_ns)
+    assert late_ns <= 2 * DT_NS + slack_ns, f"first zero command {late_ns / 1e6:.0f} ms after going stale"
+
+
+def test_disabled_the_learner_sends_zero_commands(world: World, node_processes: list,
+                                                  tmp_path: Path) -> None:
+    memory = synthetic_memory()
+    start_learner(node_processes, tmp_path, saved_memory(tmp_path, memory))
+    world.wait_for_learner()
+    run, start_ns = states(24), 5_000_000_000
+    world.start_episode(1, start_ns)
+    for i in range(8):
+        world.step(stamp_of(start_ns, i), run[i])
+    before = len(world.commands)
+    response = world.enable(False)
+    assert response.success
+    assert wait_for(lambda: len(world.commands) > before, TIMEOUT), "no stop on disabling"
+    assert world.commands[before][1] == STOP  # stopped at once, not at the next step
+    for i in range(8, 16):
+        assert world.step(stamp_of(start_ns, i), run[i]) == STOP
+    assert world.enable(True).success
+    for i in range(16, 24):
+        world.step(stamp_of(start_ns, i), run[i])
+    world.step(stamp_of(start_ns, 24), states(25)[-1])  # sentinel
+    decisions = world.wait_for_decisions(1, 17)
+
+    controller = Controller(NearestNeighbourPolicy(memory), LIMITS, DT)
+    expected = expected_steps(memory, start_ns, run[:8], controller)
+    controller.interrupt()
+    expected += expected_steps(memory, start_ns, run[16:], controller, first=16)
+    for i in range(8, 16):
+        assert world.commands_at(stamp_of(start_ns, i)) == [STOP]
+    assert len(decisions) == 17  # the disabled steps have none
+    for decision, step in zip(decisions, expected, strict=False):
+        assert_decision_is(decision, step, 1, 0)
+    assert [d.step for d in decisions[:16]] == list(range(16))  # indices go on, none repeated
+
+
+def test_without_a_memory_every_step_is_a_zero_command(world: World, node_processes: list,
+                                                       tmp_path: Path) -> None:
+    memory_file = tmp_path / "none-yet.npz"
+    process = start_learner(node_processes, tmp_path, memory_file)
+    assert world.wait_for_learner().datapoints == 0
+    run, start_ns = states(11), 5_000_000_000
+    world.start_episode(1, start_ns)
+    for i, state in enumerate(run):
+        world.step(stamp_of(start_ns, i), state)
+    for i in range(10):
+        assert world.commands_at(stamp_of(start_ns, i)) == [STOP]
+    assert world.decisions == []
+    assert not memory_file.exists()
+    assert "no memory" in log_text(process)
+
+
+def test_a_non_finite_observation_gives_a_zero_command(world: World, node_processes: list,
+                                                       tmp_path: Path) -> None:
+    memory = synthetic_memory()
+    process = start_learner(node_processes, tmp_path, saved_memory(tmp_path, memory))
+    world.wait_for_learner()
+    run, start_ns = states(13), 5_000_000_000
+    run[5] = State(run[5].robot, math.nan, run[5].ball_y)
+    run[8] = State(Pose2D(math.inf, run[8].robot.y, run[8].robot.theta), run[8].ball_x, run[8].ball_y)
+    world.start_episode(1, start_ns)
+    for i, state in enumerate(run):
+        world.step(stamp_of(start_ns, i), state)
+    decisions = world.wait_for_decisions(1, 11)
+    expected = expected_steps(memory, start_ns, run)
+    assert expected[5] is None and expected[8] is None
+    for i in (5, 8):
+        assert world.commands_at(stamp_of(start_ns, i)) == [STOP]
+    for decision, step in zip(decisions, [s for s in expected if s is not None], strict=True):
+        assert_decision_is(decision, step, 1, 0)
+    assert wait_for(lambda: "stopping" in log_text(process) and "not finite" in log_text(process),
+                    TIMEOUT), "the learner did not log why it stopped"
+
+
+def test_a_ball_in_a_foreign_frame_gives_no_command_and_an_error(world: World, node_processes: list,
+                                                                 tmp_path: Path) -> None:
+    memory = synthetic_memory()
+    process = start_learner(node_processes, tmp_path, saved_memory(tmp_path, memory))
+    world.wait_for_learner()
+    run, start_ns = states(8), 5_000_000_000
+    run[3] = State(run[3].robot, run[3].ball_x, run[3].ball_y, "map")
+    world.start_episode(1, start_ns)
+    for i, state in enumerate(run):
+        if i == 3:
+            world.publish(stamp_of(start_ns, i), state)
+        else:
+            world.step(stamp_of(start_ns, i), state)
+    # Step 4's command came after anything the learner sent for step 3, on the same topic.
+    assert world.commands_at(stamp_of(start_ns, 3)) == []
+    decisions = world.wait_for_decisions(1, 7)
+    assert stamp_of(start_ns, 3) not in [to_ns(d.header.stamp) for d in decisions]
+    # Not a step: the next one differences against step 2, as if step 3 never came.
+    controller = Controller(NearestNeighbourPolicy(memory), LIMITS, DT)
+    expected = expected_steps(memory, start_ns, run[:3], controller)
+    expected += expected_steps(memory, start_ns, run[4:], controller, first=4)
+    for decision, step in zip(decisions, expected, strict=True):
+        assert_decision_is(decision, step, 1, 0)
+    assert wait_for(lambda: "ball pose is in frame 'map'" in log_text(process), TIMEOUT), \
+        "the learner did not log the frame error"
+
+
+def test_inputs_that_come_before_their_episodes_start_wait_for_it(
+        world: World, node_processes: list, tmp_path: Path) -> None:
+    """The next episode's first state published before its START (as when it overtakes the
+    event on the way): driven as that episode's first step, not dropped, not differenced
+    against the last episode."""
+    memory = synthetic_memory()
+    start_learner(node_processes, tmp_path, saved_memory(tmp_path, memory))
+    world.wait_for_learner()
+    world.run_episode(1, 5_000_000_000, states(6))
+    run, start_ns = states(4, seed=3), 7_000_000_000
+    world.publish(start_ns, run[0])
+    world.start_episode(2, start_ns)
+    assert wait_for(lambda: world.commands_at(start_ns), TIMEOUT), "the early first state was dropped"
+    for i in range(1, 4):
+        world.step(stamp_of(start_ns, i), run[i])
+    decisions = world.wait_for_decisions(2, 4)
+    for decision, step in zip(decisions, expected_steps(memory, start_ns, run), strict=True):
+        assert_decision_is(decision, step, 2, 0)
+
+
+# --- Memory across restarts and critiques ------------------------------------------------------
+
+
+def test_the_memory_and_its_decisions_survive_a_restart(world: World, node_processes: list,
+                                                        tmp_path: Path) -> None:
+    memory_file = saved_memory(tmp_path)
+    first = start_learner(node_processes, tmp_path, memory_file)
+    world.wait_for_learner()
+    world.run_episode(1, 5_000_000_000, states(20))
+    response = world.critique(1, range(20), [0.0] * 10 + [1.0] * 10)
+    assert response.success, response.message
+    status = world.wait_for_learner(revision=1)
+    run, start_ns = states(30, seed=9), 20_000_000_000
+    before = world.run_episode(2, start_ns, run)
+    assert {d.memory_revision for d in before} == {1}
+    first.stop()
+    world.wait_for_learner_gone()
+    world.statuses.clear()
+    world.decisions.clear()
+    world.commands.clear()
+    start_learner(node_processes, tmp_path, memory_file, name="learner-again")
+    again = world.wait_for_learner()
+    assert (again.datapoints, again.trajectories) == (status.datapoints, status.trajectories)
+    assert again.revision == 1
+    # The world goes on (the new learner reads the old episodes' events, transient local):
+    # the same inputs come as a new episode, later.
+    later_ns = 40_000_000_000
+    after = world.run_episode(3, later_ns, run)
+    for old, new in zip(before, after, strict=True):
+        assert to_ns(new.header.stamp) - to_ns(old.header.stamp) == later_ns - start_ns
+        assert (new.step, new.memory_revision, new.command) == (old.step, old.memory_revision, old.command)
+        for field in ("observation", "datapoint", "distance"):
+            assert list(getattr(new, field)) == list(getattr(old, field))
+
+
+def test_a_critique_raises_exactly_the_m_of_the_datapoints_used_at_bad_steps(
+        world: World, node_processes: list, tmp_path: Path) -> None:
+    memory_file = saved_memory(tmp_path)
+    start_learner(node_processes, tmp_path, memory_file)
+    world.wait_for_learner()
+    decisions = world.run_episode(3, 5_000_000_000, states(30))
+    before = load_memory(memory_file)
+    steps = list(range(30))
+    g = [1.0] * 5 + [0.0] * 10 + [1.0] * 10 + [0.5] * 5
+    response = world.critique(3, steps[::-1], g[::-1])  # in any order: applied by step index
+    assert response.success, response.message
+    assert response.memory_revision == 1
+
+    critiqued = [CritiquedStep(np.array(d.observation), tuple(d.datapoint), label)
+                 for d, label in zip(decisions, g, strict=True)]
+    expected, changes = critique_update(before, critiqued)
+    after = load_memory(memory_file)
+    assert memory_file.read_bytes() == memory_bytes(expected)
+    changed = {(int(j), int(k)) for j, k in np.argwhere(after.m != before.m)}
+    used = {(d.datapoint[k], k) for d, label in zip(decisions, g, strict=True) if label < 1.0
+            for k in range(2)}
+    assert changed == used
+    assert list(zip(response.datapoint, response.group, response.m_before, response.m_after,
+                    strict=True)) == [(c.datapoint, c.group, c.m_before, c.m_after) for c in changes]
+    assert world.wait_for_learner(revision=1).datapoints == len(before)
+
+
+def test_refused_critiques_leave_the_memory_file_byte_identical(
+        world: World, node_processes: list, tmp_path: Path) -> None:
+    memory_file = saved_memory(tmp_path)
+    start_learner(node_processes, tmp_path, memory_file)
+    world.wait_for_learner()
+    world.run_episode(1, 5_000_000_000, states(10))
+    world.start_episode(2, 20_000_000_000)  # still running
+    world.step(20_000_000_000, states(1)[0])
+    before = memory_file.read_bytes()
+    refused = [
+        ((1, [0, 1], [0.0, 2.0]), "label g"),
+        ((1, [0, 1], [0.0, math.nan]), "label g"),
+        ((1, [0, 1], [0.0]), "2 steps but 1 labels"),
+        ((99, [0], [0.0]), "episode 99 is not one this learner drove"),
+        ((2, [0], [0.0]), "episode 2 has not ended"),
+        ((1, [3, 3], [0.0, 0.0]), "more than once"),
+        ((1, [], []), "no steps"),
+        ((1, [0, 10], [0.0, 0.0]), "no step 10"),
+    ]
+    for (episode_id, steps, g), message in refused:
+        response = world.critique(episode_id, steps, g)
+        assert not response.success, message
+        assert message in response.message
+        assert response.memory_revision == 0
+        assert memory_file.read_bytes() == before
+    assert [s.revision for s in world.statuses] == [0]
+    accepted = world.critique(1, [0, 1], [0.0, 0.0])  # the service itself works
+    assert accepted.success and accepted.memory_revision == 1
+    assert memory_file.read_bytes() != before
