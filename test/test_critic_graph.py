@@ -26,7 +26,7 @@ from lfd_learner.memory_file import load_memory
 from lfd_learner.messages import to_ns
 from matplotlib.colors import to_rgb
 from rclpy.node import Node
-from rclpy.qos import QoSProfile
+from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
 from ros_helpers import call_service, spinning_node, wait_for
 
 from lfd_msgs.msg import Critique as CritiqueMsg
@@ -120,7 +120,8 @@ def graph(tmp_path_factory: pytest.TempPathFactory) -> Iterator[Graph]:
                                      and graph.ends.setdefault(m.episode_id, m), EPISODE_QOS)
             trace = graph.decisions
             node.create_subscription(Decision, "lfd/decision", lambda m: trace[m.episode_id].append(m),
-                                     QoSProfile(depth=10_000))
+                                     QoSProfile(history=HistoryPolicy.KEEP_ALL,
+                                                reliability=ReliabilityPolicy.RELIABLE))
             node.create_subscription(CritiqueMsg, "lfd/critique", graph.critiques.append, CRITIQUE_QOS)
             node.create_subscription(MemoryStatus, "lfd/memory", graph.status.append, STATUS_QOS)
             for service_type, name in ((Reset, "/simulator/reset"), (Critique, "/critic/critique"),

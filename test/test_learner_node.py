@@ -37,7 +37,7 @@ from lfd_learner.observations import ObservationTracker
 from lfd_learner.policy import NearestNeighbourPolicy
 from nav_msgs.msg import Odometry as OdometryMsg
 from rclpy.node import Node
-from rclpy.qos import QoSProfile
+from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
 from ros_helpers import call_service, spinning_node, wait_for
 from rosgraph_msgs.msg import Clock
 from std_srvs.srv import SetBool
@@ -51,7 +51,7 @@ DT = 0.04  # config/lfd.yaml: control_rate 25 Hz
 DT_NS = 40_000_000
 LIMITS = Limits()
 TIMEOUT = 30.0  # s to wait for anything over DDS: generous, as the machine is shared
-RECEIVED = QoSProfile(depth=10_000)
+RECEIVED = QoSProfile(history=HistoryPolicy.KEEP_ALL, reliability=ReliabilityPolicy.RELIABLE)
 
 
 @dataclass(frozen=True)
@@ -312,6 +312,14 @@ def test_a_demonstration_through_the_simulator_becomes_the_memory_file(
 
     memory = load_memory(memory_file)
     assert len(memory) == total
+
+    def steps_of(episode: EpisodeEvent) -> list[int]:
+        return sorted(s for s in odometry if to_ns(episode.start_stamp) <= s < to_ns(episode.end_stamp))
+
+    # The test node's own subscriptions may still be catching up with what the learner took in.
+    assert wait_for(lambda: all(len(steps_of(e)) == e.steps and set(steps_of(e)) <= set(balls)
+                                and set(steps_of(e)) <= {stamp for stamp, _ in list(world.commands)}
+                                for e in episodes), TIMEOUT), "the test node missed states or commands"
     teacher = {stamp: command for stamp, command in list(world.commands)}
     offset = 0
     for episode in episodes:
@@ -319,8 +327,7 @@ def test_a_demonstration_through_the_simulator_becomes_the_memory_file(
         offset += episode.steps
         assert memory.trajectory[rows].tolist() == [episode.episode_id] * episode.steps
         assert memory.step[rows].tolist() == list(range(episode.steps))
-        stamps = sorted(s for s in odometry if to_ns(episode.start_stamp) <= s < to_ns(episode.end_stamp))
-        assert len(stamps) == episode.steps
+        stamps = steps_of(episode)
         tracker = ObservationTracker()
         observed = []
         for stamp in stamps:

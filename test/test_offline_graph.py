@@ -31,7 +31,7 @@ from lfd_learner.controller_node import EPISODE_QOS
 from lfd_learner.learner_node import STATUS_QOS
 from lfd_learner.messages import command_from_twist, to_ns
 from rclpy.node import Node
-from rclpy.qos import QoSProfile
+from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
 from ros_helpers import call_service, spinning_node, wait_for
 
 from lfd_msgs.msg import CritiqueRange, Decision, EpisodeEvent, MemoryStatus
@@ -40,7 +40,7 @@ from lfd_msgs.srv import Critique, Reset
 REPO = Path(__file__).resolve().parents[1]
 PARAMETERS = REPO / "config" / "lfd.yaml"
 TIMEOUT = 60.0  # s to wait for anything over DDS: generous, as the machine is shared
-RECEIVED = QoSProfile(depth=10_000)
+RECEIVED = QoSProfile(history=HistoryPolicy.KEEP_ALL, reliability=ReliabilityPolicy.RELIABLE)
 WARM_UP = 4  # index in I_train of the teacher's own first episode (about 8 steps)
 TRAIN = (16, 32, 48)  # indices in I_train: teacher demonstrations of about 40, 70 and 35 steps
 CRITIQUE_INDEX = 6  # in I_critiq, run twice: executed, critiqued, repeated (Fig. 2, lines 05-14)

@@ -40,7 +40,7 @@ from rcl_interfaces.msg import ParameterDescriptor, ParameterType
 from rclpy.executors import ExternalShutdownException
 from rclpy.experimental.events_executor import EventsExecutor
 from rclpy.node import Node
-from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
+from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from rclpy.serialization import deserialize_message
 from std_srvs.srv import SetBool
 
@@ -58,9 +58,14 @@ from lfd_learner.messages import (
 )
 from lfd_msgs.msg import EpisodeEvent
 
-# Reliable and deep enough that nothing is dropped while a callback runs long (a memory save).
-INPUT_QOS = QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE)
-COMMAND_QOS = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE)
+# Inputs are taken reliably and all kept until taken: nothing is dropped while a callback runs
+# long (a memory save) or the machine is busy. With the simulator's lockstep publishers, which
+# keep all too (LOCKSTEP_STATE_QOS), a reader that falls behind holds the simulation back
+# instead of losing steps; a real driver's keep-last publisher is not held back.
+INPUT_QOS = QoSProfile(history=HistoryPolicy.KEEP_ALL, reliability=ReliabilityPolicy.RELIABLE)
+LOCKSTEP_STATE_QOS = INPUT_QOS
+# Commands too: a demonstration is recorded from them, and every one must reach the recorder.
+COMMAND_QOS = INPUT_QOS
 EPISODE_QOS = QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE,
                          durability=DurabilityPolicy.TRANSIENT_LOCAL)
 _PENDING = 8  # inputs kept while waiting for their episode's START
@@ -242,21 +247,29 @@ class ControllerNode(Node):
             self.episode.steps = msg.steps
             self.on_episode_end(self.episode)
 
-    def _driving(self) -> bool:
+    def _active_role(self) -> Role | None:
+        """What the node does now: drive or record in a running episode (always drive when not
+        following episodes), or nothing."""
         if not self.follow_episodes:
-            return True
+            return Role.DRIVE
         episode = self.episode
-        return episode is not None and episode.role is Role.DRIVE and episode.end_ns is None
+        if episode is None or episode.end_ns is not None or episode.role is Role.IDLE:
+            return None
+        return episode.role
+
+    def _driving(self) -> bool:
+        return self._active_role() is Role.DRIVE
 
     # Control timer ------------------------------------------------------------------------
 
     def _on_tick(self) -> None:
-        if not self._driving():
+        role = self._active_role()
+        if role is None:
             return
         now_ns = self.get_clock().now().nanoseconds
         newest = self.sync.oldest_input_ns()
         begun = self.episode is None or self.episode.begun  # (None: not following episodes)
-        if begun and (newest is None or now_ns - newest > self.input_timeout_ns):
+        if role is Role.DRIVE and begun and (newest is None or now_ns - newest > self.input_timeout_ns):
             if not self._stopped:
                 self.get_logger().warning("inputs are stale: stopping the robot")
             self._stopped = True

@@ -43,29 +43,32 @@ class DemonstrationRecorder:
         self._commands.append((stamp_ns, len(self._commands), command))
         return True
 
-    def _commands_by_step(self, stamps: list[int]) -> list[Command | None]:
+    def _steps_before(self, end_ns: int) -> tuple[list[int], list[Command | None]]:
+        """The stamps of the steps before end_ns, and the command of each (None: none of its
+        own). A command stamped at or after end_ns answers the last state, on which nobody acts,
+        and belongs to no step."""
+        stamps = sorted(stamp for stamp in self._steps if stamp < end_ns)
         by_step: list[Command | None] = [None] * len(stamps)
         for stamp, _, command in sorted(self._commands, key=lambda item: item[:2]):
             i = bisect.bisect_right(stamps, stamp) - 1
-            if i >= 0:
+            if i >= 0 and stamp < end_ns:
                 by_step[i] = command
-        return by_step
+        return stamps, by_step
 
     def steps_before(self, end_ns: int) -> int:
-        return sum(stamp < end_ns for stamp in self._steps)
+        return len(self._steps_before(end_ns)[0])
 
     def missing_commands(self, end_ns: int) -> int:
         """How many steps before end_ns have no command of their own yet."""
-        stamps = sorted(stamp for stamp in self._steps if stamp < end_ns)
-        return sum(command is None for command in self._commands_by_step(stamps))
+        return sum(command is None for command in self._steps_before(end_ns)[1])
 
     def trajectory(self, end_ns: int) -> Trajectory:
         """The demonstration as (observation, delta command) pairs, over the steps stamped
         before end_ns (the episode's last state, on which nobody acts)."""
-        stamps = sorted(stamp for stamp in self._steps if stamp < end_ns)
+        stamps, commands = self._steps_before(end_ns)
         previous = held = STOP
         actions = []
-        for command in self._commands_by_step(stamps):
+        for command in commands:
             held = command if command is not None else held
             limited = limit_command(held, previous, self.limits, self.dt)
             action = np.zeros(2)

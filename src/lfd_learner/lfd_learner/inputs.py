@@ -78,19 +78,19 @@ class InputSync:
         self._odometry: dict[int, Odometry] = {}
         self._balls: dict[int, BallPose] = {}
         self._last_ns = -1  # stamp of the last step handed out
-        self.newest_odometry_ns: int | None = None
-        self.newest_ball_ns: int | None = None
+        self._newest_odometry: Odometry | None = None
+        self._newest_ball_ns: dict[str, int] = {}  # by frame
 
     def add_odometry(self, odometry: Odometry) -> Inputs | None:
         """Keep it; in exact mode, the step it completes, if any."""
-        if self.newest_odometry_ns is None or odometry.stamp_ns > self.newest_odometry_ns:
-            self.newest_odometry_ns = odometry.stamp_ns
+        if self._newest_odometry is None or odometry.stamp_ns > self._newest_odometry.stamp_ns:
+            self._newest_odometry = odometry
         return self._keep(self._odometry, odometry.stamp_ns, odometry)
 
     def add_ball(self, ball: BallPose) -> Inputs | None:
         """Keep it; in exact mode, the step it completes, if any."""
-        if self.newest_ball_ns is None or ball.stamp_ns > self.newest_ball_ns:
-            self.newest_ball_ns = ball.stamp_ns
+        if ball.stamp_ns > self._newest_ball_ns.get(ball.frame_id, -1):
+            self._newest_ball_ns[ball.frame_id] = ball.stamp_ns
         return self._keep(self._balls, ball.stamp_ns, ball)
 
     def latest(self) -> Inputs | None:
@@ -109,11 +109,15 @@ class InputSync:
         return pair(self._odometry[stamp_ns], self._balls[max(self._balls)])
 
     def oldest_input_ns(self) -> int | None:
-        """Stamp of the older of the newest odometry and the newest ball pose (None until both
-        arrived): how fresh the inputs are."""
-        if self.newest_odometry_ns is None or self.newest_ball_ns is None:
+        """Stamp of the older of the newest odometry and the newest usable ball pose (None
+        until both arrived): how fresh the inputs are. A ball pose in a frame the odometry
+        does not name does not count, so inputs of that kind go stale."""
+        odometry = self._newest_odometry
+        if odometry is None:
             return None
-        return min(self.newest_odometry_ns, self.newest_ball_ns)
+        balls = [self._newest_ball_ns.get(frame) for frame in (odometry.frame_id, odometry.child_frame_id)]
+        balls = [stamp for stamp in balls if stamp is not None]
+        return min(odometry.stamp_ns, max(balls)) if balls else None
 
     def _keep(self, store: dict, stamp_ns: int, item: Odometry | BallPose) -> Inputs | None:
         if not self.exact:

@@ -67,12 +67,16 @@ class Learner:
         while len(self._traces) > self.traces_kept:
             self._traces.popitem(last=False)
 
-    def step(self, episode_id: int | None, inputs: Inputs) -> Step:
+    def step(self, episode_id: int, inputs: Inputs) -> Step:
         """Drive one step (see Controller.step), kept in the episode's trace."""
         step = self.controller.step(inputs.stamp_ns, inputs.robot, inputs.ball_x, inputs.ball_y)
+        self.record(episode_id, step)
+        return step
+
+    def record(self, episode_id: int, step: Step) -> None:
+        """Keep a step the controller took in the trace of its episode (if one was begun)."""
         if episode_id in self._traces:
             self._traces[episode_id].steps.append(step)
-        return step
 
     def end_episode(self, episode_id: int, end_ns: int) -> None:
         if episode_id in self._traces:
@@ -110,8 +114,6 @@ class Learner:
                                 f"(it keeps the last {self.traces_kept})")
         if trace.end_ns is None:
             raise CritiqueError(f"episode {episode_id} has not ended")
-        if not steps:
-            raise CritiqueError("no steps to critique")
         if len(steps) != len(labels):
             raise CritiqueError(f"{len(steps)} steps but {len(labels)} labels")
         if len(set(steps)) != len(steps):
@@ -119,8 +121,8 @@ class Learner:
         by_index = trace.critiquable()
         unknown = [i for i in steps if i not in by_index]
         if unknown:
-            raise CritiqueError(f"episode {episode_id} has steps 0-{len(by_index) - 1}; "
-                                f"no step {unknown[0]}")
+            raise CritiqueError(f"episode {episode_id} has {len(by_index)} driven steps "
+                                f"(numbered from 0); no step {unknown[0]}")
         critiqued = [CritiquedStep(by_index[i].observation, by_index[i].datapoints, float(g))
                      for i, g in sorted(zip(steps, labels, strict=True))]
         return critique_update(self.memory, critiqued, self.kappa, self.cap)

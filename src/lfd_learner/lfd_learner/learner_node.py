@@ -14,7 +14,7 @@ Besides what every ControllerNode does (controller_node.py):
 
 from __future__ import annotations
 
-from collections import OrderedDict, deque
+from collections import deque
 from pathlib import Path
 
 import numpy as np
@@ -25,29 +25,31 @@ from rclpy.serialization import deserialize_message
 from lfd_learner.command import Command
 from lfd_learner.controller import Step
 from lfd_learner.controller_node import INPUT_QOS, ControllerNode, Episode, Role, spin
-from lfd_learner.critique_update import CritiquedStep, CritiqueError, critique_update
+from lfd_learner.critique_update import CritiqueError
 from lfd_learner.demonstration import DemonstrationRecorder
+from lfd_learner.learner import Learner
 from lfd_learner.memory import Memory
 from lfd_learner.memory_file import MemoryFileError, load_memory, save_memory
 from lfd_learner.messages import command_from_twist, decision_msg, to_ns, to_time
-from lfd_learner.policy import NearestNeighbourPolicy
 from lfd_msgs.msg import Decision, EpisodeEvent, MemoryStatus
 from lfd_msgs.srv import ApplyCritique
 
 STATUS_QOS = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
                         durability=DurabilityPolicy.TRANSIENT_LOCAL)
-TRACE_QOS = QoSProfile(depth=1000, reliability=ReliabilityPolicy.RELIABLE)
+TRACE_QOS = INPUT_QOS  # the critic and the recorder need every decision
 
 
 class LearnerNode(ControllerNode):
+    """The ROS side of a Learner (learner.py): topics and services around it."""
+
     def __init__(self) -> None:
         super().__init__("learner", drive_phases=["critique", "test"], record_phases=["train"])
         memory_file = self.declare_parameter("memory_file", "~/.ros/lfd/memory.npz").value
         self.memory_file = Path(memory_file).expanduser()
         lookup = self.declare_parameter("lookup", "grouped").value
-        self.kappa = self.declare_parameter("kappa", 0.1).value
-        self.cap = self.declare_parameter("cap", 1.0).value
-        self.traces_kept = self.declare_parameter("traces_kept", 500).value
+        kappa = self.declare_parameter("kappa", 0.1).value
+        cap = self.declare_parameter("cap", 1.0).value
+        traces_kept = self.declare_parameter("traces_kept", 500).value
         self.demonstration_grace = self.declare_parameter("demonstration_grace", 1.0).value
 
         if self.memory_file.exists():
@@ -60,11 +62,11 @@ class LearnerNode(ControllerNode):
         else:
             memory = Memory.empty(lookup)
             self.get_logger().info(f"no memory at {self.memory_file} yet: demonstrate the task")
-        self.memory = memory
-        self.controller.policy = NearestNeighbourPolicy(memory) if len(memory) else None
+        self.learner = Learner(memory, self.limits, self.dt, kappa=kappa, cap=cap,
+                               traces_kept=traces_kept)
+        self.controller = self.learner.controller
         self._last_trajectory = int(memory.trajectory[-1]) if len(memory) else 0
 
-        self._traces: OrderedDict[int, tuple[Episode, list[Step]]] = OrderedDict()
         self._recording: tuple[Episode, DemonstrationRecorder] | None = None
         # Commands that arrive before the START event of their demonstration.
         self._early_commands: deque[tuple[int, Command]] = deque(maxlen=64)
@@ -80,24 +82,25 @@ class LearnerNode(ControllerNode):
         self.create_service(ApplyCritique, "~/apply_critique", self._on_apply_critique)
         self._publish_status()
 
+    @property
+    def memory(self) -> Memory:
+        return self.learner.memory
+
     # Driving ------------------------------------------------------------------------------
 
     def on_step(self, step: Step, episode: Episode | None) -> None:
         episode_id = episode.episode_id if episode else 0
         self.decision_publisher.publish(decision_msg(step, episode_id, self.memory.revision,
                                                      self._decision))
-        if episode is not None:
-            self._traces[episode.episode_id][1].append(step)
+        self.learner.record(episode_id, step)
 
     def on_episode_start(self, episode: Episode) -> None:
         if self._recording is not None:
             self._finish_demonstration()
         if episode.role is Role.DRIVE:
-            self._traces[episode.episode_id] = (episode, [])
-            while len(self._traces) > self.traces_kept:
-                self._traces.popitem(last=False)
+            self.learner.begin_episode(episode.episode_id)
         elif episode.role is Role.RECORD:
-            recorder = DemonstrationRecorder(self.limits, self.dt)
+            recorder = self.learner.recorder()
             for stamp, command in self._early_commands:
                 if stamp >= episode.start_ns:
                     recorder.add_command(stamp, command)
@@ -105,6 +108,8 @@ class LearnerNode(ControllerNode):
             self._recording = (episode, recorder)
 
     def on_episode_end(self, episode: Episode) -> None:
+        if episode.role is Role.DRIVE:
+            self.learner.end_episode(episode.episode_id, episode.end_ns)
         if self._recording is not None and self._recording[0] is episode:
             if self._demonstration_complete():
                 self._finish_demonstration()
@@ -140,10 +145,9 @@ class LearnerNode(ControllerNode):
         """Every step the episode took has its observation and (with stamped commands, which
         tell their step) its command: the demonstration can be added."""
         episode, recorder = self._recording
-        expected = episode.steps
         observed = recorder.steps_before(episode.end_ns)
-        return observed == expected and (not self.stamped_cmd or
-                                         recorder.missing_commands(episode.end_ns) == 0)
+        return observed == episode.steps and (not self.stamped_cmd or
+                                              recorder.missing_commands(episode.end_ns) == 0)
 
     def _finish_demonstration(self) -> None:
         if self._grace_timer is not None:
@@ -158,16 +162,14 @@ class LearnerNode(ControllerNode):
         if end_ns is None or episode.outcome == EpisodeEvent.OUTCOME_ABORTED:
             self.get_logger().warning(f"episode {episode.episode_id} did not end: not recorded")
             return
-        trajectory = recorder.trajectory(end_ns)
-        if len(trajectory) < episode.steps:
-            self.get_logger().warning(f"episode {episode.episode_id}: recorded {len(trajectory)} "
+        recorded = recorder.steps_before(end_ns)
+        if recorded < episode.steps:
+            self.get_logger().warning(f"episode {episode.episode_id}: recorded {recorded} "
                                       f"of {episode.steps} steps")
-        if len(trajectory) == 0:
+        if recorded == 0:
             return
-        memory = self.memory.with_demonstration(episode.episode_id, trajectory)
-        if self._commit(memory):
+        if self._commit(self.learner.with_demonstration(episode.episode_id, recorder, end_ns)):
             self._last_trajectory = episode.episode_id
-            self.controller.policy = NearestNeighbourPolicy(memory)
             self._publish_status()
 
     # Critique -----------------------------------------------------------------------------
@@ -176,46 +178,24 @@ class LearnerNode(ControllerNode):
                            response: ApplyCritique.Response) -> ApplyCritique.Response:
         response.memory_revision = self.memory.revision
         try:
-            steps = self._critiqued_steps(request)
-            memory, changes = critique_update(self.memory, steps, self.kappa, self.cap)
+            memory, changes = self.learner.critique(request.episode_id, list(request.steps),
+                                                    list(request.g))
         except CritiqueError as error:
             response.success, response.message = False, str(error)
             return response
         if not self._commit(memory):
             response.success, response.message = False, f"could not save {self.memory_file}"
             return response
-        self.controller.policy = self.controller.policy.with_memory(memory)
         self._publish_status()
         response.success = True
-        response.message = f"{sum(s.g < 1.0 for s in steps)} bad steps, {len(changes)} scaling factors raised"
+        bad = sum(g < 1.0 for g in request.g)
+        response.message = f"{bad} bad steps, {len(changes)} scaling factors raised"
         response.memory_revision = memory.revision
         response.datapoint = [change.datapoint for change in changes]
         response.group = [change.group for change in changes]
         response.m_before = [change.m_before for change in changes]
         response.m_after = [change.m_after for change in changes]
         return response
-
-    def _critiqued_steps(self, request: ApplyCritique.Request) -> list[CritiquedStep]:
-        if request.episode_id not in self._traces:
-            raise CritiqueError(f"episode {request.episode_id} is not one this learner drove "
-                                f"(it keeps the last {self.traces_kept})")
-        episode, trace = self._traces[request.episode_id]
-        if episode.end_ns is None:
-            raise CritiqueError(f"episode {request.episode_id} has not ended")
-        steps, labels = list(request.steps), list(request.g)
-        if not steps:
-            raise CritiqueError("no steps to critique")
-        if len(steps) != len(labels):
-            raise CritiqueError(f"{len(steps)} steps but {len(labels)} labels")
-        if len(set(steps)) != len(steps):
-            raise CritiqueError("a step is labelled more than once")
-        by_index = {step.index: step for step in trace if step.stamp_ns < episode.end_ns}
-        unknown = [i for i in steps if i not in by_index]
-        if unknown:
-            raise CritiqueError(f"episode {request.episode_id} has steps 0-{len(by_index) - 1}; "
-                                f"no step {unknown[0]}")
-        return [CritiquedStep(by_index[i].observation, by_index[i].datapoints, float(g))
-                for i, g in sorted(zip(steps, labels, strict=True))]
 
     # Memory -------------------------------------------------------------------------------
 
@@ -226,7 +206,7 @@ class LearnerNode(ControllerNode):
         except OSError as error:
             self.get_logger().error(f"could not save the memory to {self.memory_file}: {error}")
             return False
-        self.memory = memory
+        self.learner.use(memory)
         return True
 
     def _publish_status(self) -> None:

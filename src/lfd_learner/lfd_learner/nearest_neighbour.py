@@ -54,34 +54,49 @@ class ScaledNearestNeighbour:
         if points.ndim != 2 or len(points) == 0:
             raise ValueError(f"need a non-empty (n, dims) array of datapoints, got {points.shape}")
         self._tree = KDTree(points)
+        self._points = points
         self._rows: list[list[float]] = points.tolist()
 
     def __len__(self) -> int:
         return len(self._rows)
 
-    def query(self, z: np.ndarray, m: Sequence[float]) -> tuple[int, float]:
+    def query(self, z: np.ndarray, m: np.ndarray | Sequence[float],
+              m_list: Sequence[float] | None = None) -> tuple[int, float]:
         """(index, D) of the datapoint with the smallest scaled distance to z.
 
         Args:
             z: the query, in the same coordinates as the datapoints.
             m: the scaling factor of every datapoint, each >= 1 (the memory keeps that
-                invariant); a list is fastest.
+                invariant).
+            m_list: the same factors as a list, which the first, small search reads faster.
         """
         n = len(self._rows)
         query = np.asarray(z, dtype=np.float64).reshape(1, -1)
-        zs = query[0].tolist()
         k = min(_FIRST_K, n)
         while True:
             plain, indices = self._tree.query(query, k=k, sqr_dists=True)
-            best_index, best = -1, math.inf
-            for i in indices.reshape(-1).tolist():
-                total = 0.0
-                for p, q in zip(self._rows[i], zs):  # noqa: B905 (strict costs 1 us a query)
-                    difference = p - q
-                    total += difference * difference
-                distance = m[i] * total
-                if distance < best or (distance == best and i < best_index):
-                    best_index, best = i, distance
+            indices = indices.reshape(-1)
+            if k == _FIRST_K:  # few candidates: scalars beat numpy's per-call cost
+                best_index, best = self._nearest_of(indices.tolist(), query[0].tolist(),
+                                                    m if m_list is None else m_list)
+            else:
+                indices = indices.astype(np.intp)
+                distances = scaled_distances(query[0], self._points[indices], np.asarray(m)[indices])
+                best = float(distances.min())
+                best_index = int(indices[distances == best].min())
             if k == n or float(plain.reshape(-1)[-1]) * (1.0 - _SLACK) > best:
                 return best_index, best
             k = min(4 * k, n)
+
+    def _nearest_of(self, candidates: list[int], z: list[float], m: Sequence[float]) -> tuple[int, float]:
+        """scaled_distances and its argmin with the tie rule, on scalars in the same order."""
+        best_index, best = -1, math.inf
+        for i in candidates:
+            total = 0.0
+            for p, q in zip(self._rows[i], z):  # noqa: B905 (strict costs 1 us a query)
+                difference = p - q
+                total += difference * difference
+            distance = m[i] * total
+            if distance < best or (distance == best and i < best_index):
+                best_index, best = i, distance
+        return best_index, best

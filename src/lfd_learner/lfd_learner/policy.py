@@ -42,7 +42,7 @@ class NearestNeighbourPolicy:
             ScaledNearestNeighbour(memory.normalized(memory.observations)[:, dims])
             for dims in self._dims
         ]
-        self._m = [memory.m[:, g].tolist() for g in range(len(memory.groups))]
+        self._m = [(memory.m[:, g], memory.m[:, g].tolist()) for g in range(len(memory.groups))]
 
     def with_memory(self, memory: Memory) -> NearestNeighbourPolicy:
         """The policy over an updated memory; the trees are kept when only m changed."""
@@ -56,7 +56,7 @@ class NearestNeighbourPolicy:
         datapoints, distances = [], []
         for group, dims, index, m in zip(self.memory.groups, self._dims, self._indexes, self._m,
                                          strict=True):
-            datapoint, distance = index.query(z[dims], m)
+            datapoint, distance = index.query(z[dims], *m)
             for a in group.action_dims:
                 delta[a] = float(self.memory.actions[datapoint, a])
             datapoints.append(datapoint)

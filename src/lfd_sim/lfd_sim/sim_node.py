@@ -24,12 +24,11 @@ from __future__ import annotations
 from dataclasses import dataclass
 from pathlib import Path
 
-from builtin_interfaces.msg import Time
 from geometry_msgs.msg import PoseStamped, Twist, TwistStamped
 from lfd_learner.command import STOP, Command
-from lfd_learner.controller_node import EPISODE_QOS, INPUT_QOS, spin
+from lfd_learner.controller_node import EPISODE_QOS, INPUT_QOS, LOCKSTEP_STATE_QOS, spin
 from lfd_learner.geometry import quaternion_from_yaw
-from lfd_learner.messages import command_from_twist, to_ns, to_time
+from lfd_learner.messages import command_from_twist, set_time, to_ns, to_time
 from nav_msgs.msg import Odometry
 from rclpy.node import Node
 from rclpy.qos import QoSProfile, ReliabilityPolicy
@@ -42,7 +41,7 @@ from lfd_sim import initial_conditions
 from lfd_sim.world import InitialCondition, InvalidInitialCondition, Outcome, World, WorldConfig, WorldState
 
 PHASES = ("train", "critique", "test", "teacher")
-CLOCK_QOS = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE)
+REALTIME_STATE_QOS = QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE)
 _WORLD_PARAMETERS = {
     "control_rate": 25.0, "v_max": 2.0, "omega_max": 3.0, "v_dot_max": 3.0, "omega_dot_max": 7.0,
     "alpha": 0.99, "ball_speed_max": 2.5, "x_min": 0.0, "x_max": 5.0, "y_min": -5.0, "y_max": 5.0,
@@ -68,10 +67,6 @@ def initial_condition_msg(initial: InitialCondition) -> InitialConditionMsg:
 def initial_condition_from_msg(msg: InitialConditionMsg) -> InitialCondition:
     return InitialCondition(msg.ball_x, msg.ball_y, msg.ball_vx, msg.ball_vy, msg.robot_x,
                             msg.robot_y, msg.robot_theta, msg.set, msg.index)
-
-
-def set_time(stamp: Time, ns: int) -> None:
-    stamp.sec, stamp.nanosec = divmod(ns, 1_000_000_000)
 
 
 class StateMessages:
@@ -132,14 +127,17 @@ class SimulatorNode(Node):
         self._command_ns: int | None = None  # when the held command arrived (node clock)
         self._fresh_command = False  # lockstep: the current step's command has arrived
 
-        self.odom_publisher = self.create_publisher(Odometry, "odom", INPUT_QOS)
-        self.ball_publisher = self.create_publisher(PoseStamped, "ball", INPUT_QOS)
+        # In lockstep every subscriber gets every state, however far behind it is; in real
+        # time, like a base driver, the newest states.
+        state_qos = LOCKSTEP_STATE_QOS if self.lockstep else REALTIME_STATE_QOS
+        self.odom_publisher = self.create_publisher(Odometry, "odom", state_qos)
+        self.ball_publisher = self.create_publisher(PoseStamped, "ball", state_qos)
         self.episode_publisher = self.create_publisher(EpisodeEvent, "lfd/episode", EPISODE_QOS)
         cmd_type = TwistStamped if self.stamped_cmd else Twist
         self.create_subscription(cmd_type, "cmd_vel", self._on_command, INPUT_QOS)
         self.create_service(Reset, "~/reset", self._on_reset)
         if self.lockstep:
-            self.clock_publisher = self.create_publisher(Clock, "/clock", CLOCK_QOS)
+            self.clock_publisher = self.create_publisher(Clock, "/clock", state_qos)
             self._publish_clock()
             self._watchdog = self.create_timer(self.lockstep_timeout, self._on_lockstep_timeout)
             self._watchdog.cancel()
