@@ -12,6 +12,10 @@
   <exec_depend>lfd_msgs</exec_depend>
   <exec_depend>lfd_learner</exec_depend>
   <exec_depend>lfd_sim</exec_depend>
+  <exec_depend>lfd_critic</exec_depend>
+  <exec_depend>lfd_bag</exec_depend>
+  <exec_depend>python3-matplotlib</exec_depend>
+  <exec_depend>python3-yaml</exec_depend>
 
   <export>
     <build_type>ament_python</build_type>

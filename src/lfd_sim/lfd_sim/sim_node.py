@@ -41,6 +41,7 @@ from lfd_sim import initial_conditions
 from lfd_sim.world import InitialCondition, InvalidInitialCondition, Outcome, World, WorldConfig, WorldState
 
 PHASES = ("train", "critique", "test", "teacher")
+_IDLE_CLOCK_PERIOD = 0.1  # s of wall time
 REALTIME_STATE_QOS = QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE)
 _WORLD_PARAMETERS = {
     "control_rate": 25.0, "v_max": 2.0, "omega_max": 3.0, "v_dot_max": 3.0, "omega_dot_max": 7.0,
@@ -121,7 +122,9 @@ class SimulatorNode(Node):
 
         self.episode: RunningEpisode | None = None
         self._next_episode_id = 1
-        self._time_ns = 0  # lockstep: the simulated clock
+        # lockstep: the simulated clock. It starts one reset gap after 0, which ROS reads as
+        # "no time yet" (a recorder on sim time waits for a time to start).
+        self._time_ns = self.reset_gap_ns
         self._stamp_ns = 0  # stamp of the state last published
         self._command = STOP
         self._command_ns: int | None = None  # when the held command arrived (node clock)
@@ -139,6 +142,8 @@ class SimulatorNode(Node):
         if self.lockstep:
             self.clock_publisher = self.create_publisher(Clock, "/clock", state_qos)
             self._publish_clock()
+            # Between steps the clock stands still; say what time it is to nodes that join then.
+            self.create_timer(_IDLE_CLOCK_PERIOD, self._publish_clock)
             self._watchdog = self.create_timer(self.lockstep_timeout, self._on_lockstep_timeout)
             self._watchdog.cancel()
         else:

@@ -1,0 +1,102 @@
+"""The graph's modules run without ROS: the simulator's world, the teacher's and the learner's
+controllers and the critic's range mapping, called in the order the lockstep graph calls them,
+minus the messages between them. For the same parameters, conditions and seed it gives the same
+memory and the same outcomes as the ROS graph (test/test_experiment*.py checks it).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from pathlib import Path
+
+import numpy as np
+from lfd_critic.episode import EpisodeRecord
+from lfd_critic.ranges import CritiqueRange, steps_in_ranges
+from lfd_learner.command import STOP, Command
+from lfd_learner.controller import Controller, Step
+from lfd_learner.learner import Learner
+from lfd_learner.memory import Memory
+from lfd_sim.parameter_file import node_parameters
+from lfd_sim.teacher import TeacherPolicy, TeacherRules
+from lfd_sim.world import InitialCondition, Outcome, World, WorldConfig, measured_inputs
+
+
+class HeadlessGraph:
+    """Simulator, teacher and learner as plain objects, with the simulator's clock."""
+
+    def __init__(self, parameters: Path) -> None:
+        simulator = node_parameters(parameters, "simulator")
+        teacher = node_parameters(parameters, "teacher")
+        learner = node_parameters(parameters, "learner")
+        self.config = WorldConfig.from_parameters(simulator)
+        self.world = World(self.config)
+        limits, dt = self.config.limits, self.config.dt
+        self.dt_ns = round(dt * 1e9)
+        self.reset_gap_ns = round(simulator["reset_gap"] * 1e9)
+        rules = TeacherRules.from_parameters(teacher)
+        self.teacher = Controller(TeacherPolicy(rules, limits, dt), limits, dt)
+        self.teacher_phases = list(teacher["drive_phases"])
+        self.learner = Learner(Memory.empty(learner["lookup"]), limits, dt, kappa=learner["kappa"],
+                               cap=learner["cap"], traces_kept=learner["traces_kept"])
+        self.learner_phases = list(learner["drive_phases"])
+        self.record_phases = list(learner["record_phases"])
+        self._time_ns = self.reset_gap_ns  # as the simulator's lockstep clock
+        self._next_episode_id = 1
+
+    def run_episode(self, phase: str, initial: InitialCondition) -> EpisodeRecord:
+        episode_id = self._next_episode_id
+        self._next_episode_id += 1
+        self._time_ns += self.reset_gap_ns
+        start_ns = self._time_ns
+        state = self.world.reset(initial)
+        teacher_drives = phase in self.teacher_phases
+        learner_drives = not teacher_drives and phase in self.learner_phases
+        recorder = self.learner.recorder() if phase in self.record_phases else None
+        self.teacher.reset()
+        if learner_drives:
+            self.learner.begin_episode(episode_id)
+        else:
+            self.learner.controller.reset()
+        stamps, robot, ball, decisions = [], [], [], []
+        outcome = Outcome.NONE
+        while True:
+            inputs = measured_inputs(state, self._time_ns)
+            stamps.append(self._time_ns)
+            robot.append((inputs.robot.x, inputs.robot.y, inputs.robot.theta))
+            ball.append((inputs.ball_x, inputs.ball_y))
+            if outcome is not Outcome.NONE:
+                break
+            command = STOP
+            if teacher_drives:
+                command = self.teacher.step(inputs.stamp_ns, inputs.robot, inputs.ball_x,
+                                            inputs.ball_y).command
+            elif learner_drives and self.learner.controller.policy is not None:
+                step: Step = self.learner.step(episode_id, inputs)
+                decisions.append(step)
+                command = step.command
+            if recorder is not None:
+                observation = self.learner.controller.observe(inputs.robot, inputs.ball_x, inputs.ball_y)
+                recorder.add_observation(inputs.stamp_ns, observation)
+                recorder.add_command(inputs.stamp_ns, command)
+            state, outcome = self.world.step(Command(command.v, command.omega))
+            self._time_ns += self.dt_ns
+        end_ns = self._time_ns
+        if learner_drives:
+            self.learner.end_episode(episode_id, end_ns)
+        if recorder is not None:
+            self.learner.use(self.learner.with_demonstration(episode_id, recorder, end_ns))
+        return EpisodeRecord(
+            episode_id=episode_id, phase=phase, initial=initial, outcome=outcome,
+            start_ns=start_ns, end_ns=end_ns, steps=state.step,
+            stamps_ns=np.array(stamps, dtype=np.int64), robot=np.array(robot), ball=np.array(ball),
+            decisions=tuple(decisions))
+
+    def critique(self, record: EpisodeRecord, ranges: Sequence[CritiqueRange]) -> int:
+        steps, labels = steps_in_ranges(record, ranges)
+        memory, changes = self.learner.critique(record.episode_id, steps, labels)
+        self.learner.use(memory)
+        return len(changes)
+
+    @property
+    def memory(self) -> Memory:
+        return self.learner.memory

@@ -1,0 +1,102 @@
+"""The paper's protocol (sections 5.3, 5.4 and 6, Fig. 2), over any Graph that can run episodes
+and apply critiques: the ROS graph in lockstep (ros_graph.py) or the same modules headless
+(headless.py). The order of the episodes is the one metrics.py reads the figures from.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass
+from typing import Protocol
+
+import numpy as np
+from lfd_critic.auto_critic import AutoCritic
+from lfd_critic.episode import EpisodeRecord
+from lfd_critic.ranges import CritiqueRange
+from lfd_sim.world import InitialCondition
+
+from lfd_experiment.metrics import EpisodeSummary
+
+
+class Graph(Protocol):
+    """What the protocol needs of the learner's world."""
+
+    def run_episode(self, phase: str, initial: InitialCondition) -> EpisodeRecord:
+        """Run one episode to its outcome and return it as recorded."""
+        ...
+
+    def critique(self, record: EpisodeRecord, ranges: Sequence[CritiqueRange]) -> int:
+        """Apply a critique of an episode the learner drove; the number of scaling factors raised."""
+        ...
+
+
+@dataclass(frozen=True)
+class ProtocolConfig:
+    test_every: int = 20  # n of section 5.3: test on I_test after every n critique rounds
+    max_repeats: int = 5  # critiques of one round before the critic gives up on it
+    seed: int = 2007  # order of the critique rounds
+
+
+def summary(record: EpisodeRecord) -> EpisodeSummary:
+    return EpisodeSummary(record.episode_id, record.phase, record.initial.set, record.initial.index,
+                          int(record.outcome), record.duration)
+
+
+class Progress(Protocol):
+    def __call__(self, done: int, total: int, what: str) -> None: ...
+
+
+def planned_episodes(sets: dict[str, list[InitialCondition]], config: ProtocolConfig) -> int:
+    """Episodes the protocol runs when no round is critiqued (repeats come on top)."""
+    train, critiq, test = (len(sets[name]) for name in ("train", "critiq", "test"))
+    checkpoints = 1 + -(-critiq // config.test_every)
+    # teacher, initial, rounds, final on I_critiq; teacher and checkpoints on I_test
+    return train + 4 * critiq + test + checkpoints * test
+
+
+def run_protocol(graph: Graph, sets: dict[str, list[InitialCondition]], critic: AutoCritic,
+                 config: ProtocolConfig, progress: Progress | None = None,
+                 on_episode: Callable[[EpisodeRecord], None] | None = None) -> list[EpisodeSummary]:
+    """Run the protocol; the episodes in the order they ran.
+
+    A KeyboardInterrupt stops it between episodes; what was done is kept in the list passed
+    through on_episode (the caller's record of the run).
+    """
+    episodes: list[EpisodeSummary] = []
+    total = planned_episodes(sets, config)
+
+    def run(phase: str, initial: InitialCondition) -> EpisodeRecord:
+        record = graph.run_episode(phase, initial)
+        episodes.append(summary(record))
+        if on_episode is not None:
+            on_episode(record)
+        if progress is not None:
+            progress(len(episodes), max(total, len(episodes)), f"{phase} {initial.set}[{initial.index}]")
+        return record
+
+    def run_set(phase: str, name: str) -> None:
+        for initial in sets[name]:
+            run(phase, initial)
+
+    run_set("train", "train")
+    run_set("teacher", "critiq")
+    run_set("teacher", "test")
+    run_set("test", "critiq")
+    order = np.random.default_rng(config.seed).permutation(len(sets["critiq"]))
+    for done, i in enumerate(order):
+        if done % config.test_every == 0:
+            run_set("test", "test")
+        initial = sets["critiq"][i]
+        record = run("critique", initial)
+        assessment = critic.assess(record)
+        repeats = 0
+        while not (assessment.satisfied or assessment.give_up) and assessment.ranges \
+                and repeats < config.max_repeats:
+            graph.critique(record, assessment.ranges)
+            repeats += 1
+            record = run("critique", initial)
+            assessment = critic.assess(record)
+        total += repeats
+    run_set("test", "test")
+    run_set("test", "critiq")
+    return episodes

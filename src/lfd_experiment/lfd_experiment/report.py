@@ -1,0 +1,124 @@
+"""A run's report: report.md (the paper's Tables 2-6 side by side with the paper's numbers),
+report.json (the same figures), and the plots of Fig. 7 (learning curve) and Fig. 8 (effective
+critiques)."""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+import tempfile
+from collections.abc import Mapping
+from pathlib import Path
+
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt
+
+from lfd_experiment.metrics import PAPER, Results
+
+SET_TITLES = {"critiq": "I_critiq", "test": "I_test"}
+
+
+def write_atomically(path: Path, text: str) -> None:
+    fd, temporary = tempfile.mkstemp(prefix=f".{path.name}.", dir=path.parent)
+    with os.fdopen(fd, "w") as file:
+        file.write(text)
+    os.replace(temporary, path)
+
+
+def _f(value: float, unit: str = "%") -> str:
+    return "n/a" if value is None or math.isnan(value) else f"{value:.2f}{unit}"
+
+
+def _table(header: list[str], rows: list[list[str]]) -> str:
+    lines = ["| " + " | ".join(header) + " |", "|" + "---|" * len(header)]
+    lines += ["| " + " | ".join(row) + " |" for row in rows]
+    return "\n".join(lines)
+
+
+def markdown(results: Results, run: Mapping[str, object]) -> str:
+    """report.md: every table with our figure and the paper's side by side."""
+    sets = results.sets
+    out = [f"# Learning by demonstration with critique: run {run['name']}", ""]
+    out += [f"- {key}: {value}" for key, value in run.items() if key != "name"]
+    out += ["", "Ours are measured on this simulator, the teacher included; the paper's come from its",
+            "own simulator and teacher. Compare each of ours with our teacher before the paper's.", ""]
+
+    def side_by_side(table: str, columns: tuple[str, ...], unit: str) -> list[list[str]]:
+        return [[SET_TITLES[name]] + [f"{_f(getattr(sets[name], table)[c], unit)} "
+                                      f"({_f(PAPER[table][name][c], unit)})" for c in columns]
+                for name in SET_TITLES]
+
+    out += ["## Table 2: execution percent success (ours (paper))", "",
+            _table(["Condition set", "Learner, initial M", "Learner, final M", "Teacher"],
+                   side_by_side("success", ("initial", "final", "teacher"), "%")), ""]
+    out += ["## Table 3: learner percent improvement in success", "",
+            _table(["Condition set", "Impr over self", "Impr over teacher"],
+                   side_by_side("improvement", ("over_self", "over_teacher"), "%")), ""]
+    out += ["## Table 4: average execution length (s)", "",
+            _table(["Condition set", "Learner, initial M", "Learner, final M", "Teacher"],
+                   side_by_side("length", ("initial", "final", "teacher"), " s")), "",
+            "Over the conditions where the teacher, the initial and the final memory all succeed: "
+            + ", ".join(f"{sets[n].length_conditions} of {sets[n].conditions} in {SET_TITLES[n]}"
+                        for n in SET_TITLES) + ".", ""]
+    out += ["## Table 5: percent reduction in execution length", "",
+            _table(["Condition set", "Impr over self", "Impr over teacher"],
+                   side_by_side("length_reduction", ("over_self", "over_teacher"), "%")), ""]
+    rows = [[rounds, f"{_f(pre)} ({_f(PAPER['pre_post'][i][0]) if i < len(PAPER['pre_post']) else 'n/a'})",
+             f"{_f(post)} ({_f(PAPER['pre_post'][i][1]) if i < len(PAPER['pre_post']) else 'n/a'})"]
+            for i, (rounds, pre, post) in enumerate(results.pre_post)]
+    pre, post = results.pre_post_average
+    rows.append(["Average", f"{_f(pre)} ({_f(PAPER['pre_post_average'][0])})",
+                 f"{_f(post)} ({_f(PAPER['pre_post_average'][1])})"])
+    out += ["## Table 6: pre- and post-critique percent success", "",
+            _table(["Round", "Starting M, pre-critique", "Modified M', post-critique"], rows), ""]
+    out += ["## Critique rounds (section 6.4)", "",
+            f"- rounds critiqued: {results.critiqued_rounds} of {results.rounds} "
+            f"(paper: {PAPER['critiqued_rounds']} of {PAPER['rounds']})",
+            f"- mean repeats of a critiqued execution: {_f(results.mean_repeats, '')} "
+            f"(paper: {PAPER['mean_repeats']})", ""]
+    curve = ", ".join(f"{rounds}: {_f(rate)}" for rounds, rate in results.test_curve)
+    out += ["## Learning curve on I_test (Fig. 7)", "",
+            f"- after rounds: {curve}; teacher {_f(results.teacher_test)}",
+            "", "![learning curve](learning_curve.png)", "",
+            "![effective critiques](effective_critiques.png)", ""]
+    return "\n".join(out)
+
+
+def plot_learning_curve(results: Results, path: Path) -> None:
+    """Fig. 7: success on I_test against critique rounds, the teacher's for comparison."""
+    figure, axes = plt.subplots(figsize=(6, 4))
+    rounds, rates = zip(*results.test_curve, strict=True)
+    axes.plot(rounds, rates, "o-", label="learner")
+    axes.axhline(results.teacher_test, linestyle="--", color="gray", label="teacher")
+    axes.set(xlabel="critiquing rounds", ylabel="success on I_test (%)",
+             title="Learner performance on the test set")
+    axes.legend()
+    figure.tight_layout()
+    figure.savefig(path, dpi=100)
+    plt.close(figure)
+
+
+def plot_effective_critiques(results: Results, path: Path) -> None:
+    """Fig. 8: critiqued rounds that ended in an interception, and all critiqued rounds."""
+    figure, axes = plt.subplots(figsize=(6, 4))
+    rounds, effective, critiqued = zip(*results.effective_curve, strict=True)
+    axes.plot(rounds, effective, "-", label="effective critiques")
+    axes.plot(rounds, critiqued, "--", color="gray", label="critiqued rounds")
+    axes.set(xlabel="round", ylabel="count", title="Effective critiques")
+    axes.legend()
+    figure.tight_layout()
+    figure.savefig(path, dpi=100)
+    plt.close(figure)
+
+
+def write_report(directory: Path, results: Results, run: Mapping[str, object]) -> None:
+    """report.md, report.json and the two plots in directory."""
+    write_atomically(directory / "report.md", markdown(results, run))
+    write_atomically(directory / "report.json",
+                     json.dumps({"run": dict(run), "results": results.to_dict(), "paper": PAPER},
+                                indent=2, default=str))
+    plot_learning_curve(results, directory / "learning_curve.png")
+    plot_effective_critiques(results, directory / "effective_critiques.png")

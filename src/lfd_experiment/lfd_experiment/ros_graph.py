@@ -1,0 +1,148 @@
+"""The protocol's Graph through the ROS graph: the simulator in lockstep, the teacher, the
+learner, the critic and the recorder as processes (started as `ros2 run` would), driven over
+their services like a person at the command line would drive them.
+
+An episode: /simulator/reset, wait for its END on lfd/episode; after a demonstration, wait
+until the learner's lfd/memory says it holds it; then fetch the episode from the critic
+(/critic/get_episode), which assembled it from the topics. A critique: /critic/critique.
+"""
+
+from __future__ import annotations
+
+import threading
+import time
+from collections.abc import Sequence
+from pathlib import Path
+
+import rclpy
+from lfd_critic.episode import EpisodeRecord
+from lfd_critic.messages import record_from_response
+from lfd_critic.ranges import CritiqueRange
+from lfd_learner.controller_node import EPISODE_QOS
+from lfd_learner.learner_node import STATUS_QOS
+from lfd_sim.world import InitialCondition
+from rclpy.executors import SingleThreadedExecutor
+from rclpy.node import Node
+
+from lfd_experiment.graph import GraphError, NodeProcess, node_process, ros_arguments
+from lfd_msgs.msg import CritiqueRange as CritiqueRangeMsg
+from lfd_msgs.msg import EpisodeEvent, MemoryStatus
+from lfd_msgs.srv import Critique, GetEpisode, Reset
+
+NODES = (("lfd_sim", "simulator"), ("lfd_sim", "teacher"), ("lfd_learner", "learner"),
+         ("lfd_critic", "critic"))
+TIMEOUT = 30.0  # s of wall time any one step of the protocol may take before the run fails
+
+
+class RosGraph:
+    def __init__(self, directory: Path, parameters: Path, record: bool = True) -> None:
+        logs = directory / "logs"
+        logs.mkdir(exist_ok=True)
+        self._processes: list[NodeProcess] = []
+        arguments = ros_arguments([parameters])
+        for package, executable in NODES:
+            self._processes.append(node_process(package, executable, arguments=arguments, log_dir=logs))
+        if record:
+            self._processes.append(node_process(
+                "lfd_bag", "recorder", log_dir=logs,
+                arguments=ros_arguments([parameters], {"output": str(directory / "bag")},
+                                        node_name="recorder")))
+        for process in self._processes:
+            process.start()
+        rclpy.init()
+        self.node = Node("experiment")
+        self._ended: dict[int, EpisodeEvent] = {}
+        self._memory: MemoryStatus | None = None
+        self._changed = threading.Condition()
+        self.node.create_subscription(EpisodeEvent, "lfd/episode", self._on_episode, EPISODE_QOS)
+        self.node.create_subscription(MemoryStatus, "lfd/memory", self._on_memory, STATUS_QOS)
+        self._reset = self.node.create_client(Reset, "/simulator/reset")
+        self._critique = self.node.create_client(Critique, "/critic/critique")
+        self._get_episode = self.node.create_client(GetEpisode, "/critic/get_episode")
+        self._executor = SingleThreadedExecutor()
+        self._executor.add_node(self.node)
+        self._spinner = threading.Thread(target=self._executor.spin, daemon=True)
+        self._spinner.start()
+        try:
+            self._wait_ready(record)
+        except BaseException:
+            self.close()
+            raise
+
+    def _wait_ready(self, record: bool) -> None:
+        for client in (self._reset, self._critique, self._get_episode):
+            if not client.wait_for_service(TIMEOUT):
+                self._check_processes()
+                raise GraphError(f"{client.srv_name} did not come up in {TIMEOUT} s")
+        listeners = ["critic"] + (["recorder"] if record else [])
+        self._wait(lambda: all(
+            any(info.node_name == name for info in self.node.get_subscriptions_info_by_topic(topic))
+            for name in listeners for topic in ("/odom", "/ball", "/lfd/episode")),
+            "the critic and recorder to subscribe")
+
+    def _on_episode(self, msg: EpisodeEvent) -> None:
+        if msg.event == EpisodeEvent.END:
+            with self._changed:
+                self._ended[msg.episode_id] = msg
+                self._changed.notify_all()
+
+    def _on_memory(self, msg: MemoryStatus) -> None:
+        with self._changed:
+            self._memory = msg
+            self._changed.notify_all()
+
+    def _wait(self, condition, what: str) -> None:
+        deadline = time.monotonic() + TIMEOUT
+        with self._changed:
+            while not condition():
+                if time.monotonic() > deadline:
+                    self._check_processes()
+                    raise GraphError(f"timed out waiting for {what}")
+                self._changed.wait(0.05)
+
+    def _call(self, client, request):
+        future = client.call_async(request)
+        done = threading.Event()
+        future.add_done_callback(lambda _: done.set())
+        if not done.wait(TIMEOUT):
+            self._check_processes()
+            raise GraphError(f"{client.srv_name} did not answer in {TIMEOUT} s")
+        return future.result()
+
+    def _check_processes(self) -> None:
+        for process in self._processes:
+            process.check_running()
+
+    def run_episode(self, phase: str, initial: InitialCondition) -> EpisodeRecord:
+        response = self._call(self._reset, Reset.Request(phase=phase, set=initial.set, index=initial.index))
+        if not response.success:
+            raise GraphError(f"reset refused: {response.message}")
+        episode_id = response.episode_id
+        self._wait(lambda: episode_id in self._ended, f"the end of episode {episode_id}")
+        if phase == "train":
+            self._wait(lambda: self._memory is not None and self._memory.last_trajectory == episode_id,
+                       f"the learner to add demonstration {episode_id}")
+        deadline = time.monotonic() + TIMEOUT
+        while True:
+            episode = self._call(self._get_episode, GetEpisode.Request(episode_id=episode_id))
+            if episode.success:
+                return record_from_response(episode)
+            if time.monotonic() > deadline:
+                raise GraphError(f"the critic did not complete episode {episode_id}: {episode.message}")
+            time.sleep(0.002)
+
+    def critique(self, record: EpisodeRecord, ranges: Sequence[CritiqueRange]) -> int:
+        request = Critique.Request(episode_id=record.episode_id, source="auto", ranges=[
+            CritiqueRangeMsg(start=r.start, end=r.end, g=r.g) for r in ranges])
+        response = self._call(self._critique, request)
+        if not response.success:
+            raise GraphError(f"critique of episode {record.episode_id} refused: {response.message}")
+        return response.datapoints_updated
+
+    def close(self) -> None:
+        """Stop the nodes (the recorder last, so that it closes the bag with everything)."""
+        for process in sorted(self._processes, key=lambda p: p.name == "recorder"):
+            process.stop(timeout=10.0)
+        self._executor.shutdown()
+        self.node.destroy_node()
+        rclpy.try_shutdown()

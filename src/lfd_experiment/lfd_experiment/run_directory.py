@@ -1,0 +1,72 @@
+"""A run's directory, runs/<name>/: what the run used and what it produced.
+
+    parameters.yaml          the parameter file every node (and the headless run) used
+    initial_conditions.csv   the condition sets
+    episodes.jsonl           one line per episode, appended as they finish (kept on Ctrl-C)
+    memory.npz               the learner's memory (ros: the learner node's file)
+    report.md, report.json, *.png   the figures
+    bag/                     the recording (ros mode)
+    logs/                    the nodes' logs (ros mode)
+
+runs/latest points at the newest run.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import shutil
+from dataclasses import asdict
+from datetime import datetime
+from pathlib import Path
+from typing import Any
+
+import yaml
+
+from lfd_experiment.metrics import EpisodeSummary
+
+
+def new_run_directory(runs: Path, name: str | None, mode: str) -> Path:
+    """runs/<name>/ (refusing to reuse one), and runs/latest pointing at it."""
+    name = name or f"{datetime.now():%Y%m%d-%H%M%S}-{mode}"
+    directory = runs / name
+    directory.mkdir(parents=True, exist_ok=False)
+    latest = runs / "latest"
+    temporary = runs / f".latest.{os.getpid()}"
+    temporary.unlink(missing_ok=True)
+    temporary.symlink_to(name)
+    os.replace(temporary, latest)
+    return directory
+
+
+def write_parameters(source: Path, target: Path, overrides: dict[str, dict[str, Any]]) -> None:
+    """The parameter file of a run: source with the run's values of some parameters."""
+    document = yaml.safe_load(source.read_text())
+    for node, parameters in overrides.items():
+        document.setdefault(node, {}).setdefault("ros__parameters", {}).update(parameters)
+    text = f"# Generated from {source} for this run; the nodes and the headless run read it.\n"
+    target.write_text(text + yaml.safe_dump(document, sort_keys=False))
+
+
+def copy_file(source: Path, target: Path) -> Path:
+    shutil.copyfile(source, target)
+    return target
+
+
+class EpisodeLog:
+    """episodes.jsonl: every finished episode, flushed as it is written."""
+
+    def __init__(self, path: Path) -> None:
+        self.path = path
+        self._file = open(path, "a")  # noqa: SIM115 (closed by close())
+
+    def append(self, summary: EpisodeSummary) -> None:
+        self._file.write(json.dumps(asdict(summary)) + "\n")
+        self._file.flush()
+
+    def close(self) -> None:
+        self._file.close()
+
+
+def read_episode_log(path: Path) -> list[EpisodeSummary]:
+    return [EpisodeSummary(**json.loads(line)) for line in path.read_text().splitlines() if line]

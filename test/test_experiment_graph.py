@@ -1,0 +1,95 @@
+"""The main job end to end, as a user runs it: `experiment run` through the ROS graph in
+lockstep on a short version of the protocol, the same run headless, and the report again from
+the recording. Also Ctrl-C in the middle of a run."""
+
+from __future__ import annotations
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+from conftest import REPO
+from lfd_bag.bag_reader import read_messages
+from lfd_experiment.run_directory import read_episode_log
+
+CONDITIONS = 3
+
+
+def experiment(*arguments: str) -> list[str]:
+    return [sys.executable, "-m", "lfd_experiment.cli", *arguments]
+
+
+def run(tmp_path: Path, mode: str, name: str) -> Path:
+    result = subprocess.run(experiment("run", "--runs", str(tmp_path), "--mode", mode, "--name", name,
+                                       "--conditions", str(CONDITIONS)),
+                            cwd=REPO, capture_output=True, text=True, timeout=600)
+    assert result.returncode == 0, result.stdout + result.stderr
+    return tmp_path / name
+
+
+@pytest.fixture(scope="module")
+def runs(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, Path]:
+    tmp_path = tmp_path_factory.mktemp("runs")
+    return run(tmp_path, "ros", "ros"), run(tmp_path, "headless", "headless")
+
+
+def test_the_ros_run_writes_its_report_plots_memory_and_bag(runs: tuple[Path, Path]) -> None:
+    ros, _ = runs
+    for name in ("report.md", "report.json", "learning_curve.png", "effective_critiques.png",
+                 "memory.npz", "parameters.yaml", "initial_conditions.csv", "episodes.jsonl",
+                 "bag/metadata.yaml"):
+        assert (ros / name).is_file(), name
+    assert (ros.parent / "latest").resolve() in (ros.resolve(), (ros.parent / "headless").resolve())
+    report = json.loads((ros / "report.json").read_text())
+    assert report["run"]["mode"] == "ros" and not report["run"]["interrupted"]
+    assert set(report["results"]["sets"]) == {"critiq", "test"}
+    assert "Table 2" in (ros / "report.md").read_text()
+
+
+def test_the_ros_run_and_the_headless_run_give_the_same_memory_and_outcomes(runs: tuple[Path, Path]) -> None:
+    ros, headless = runs
+    assert (ros / "memory.npz").read_bytes() == (headless / "memory.npz").read_bytes()
+    assert read_episode_log(ros / "episodes.jsonl") == read_episode_log(headless / "episodes.jsonl")
+    assert json.loads((ros / "report.json").read_text())["results"] == \
+        json.loads((headless / "report.json").read_text())["results"]
+
+
+def test_the_report_is_recomputed_from_the_bag(runs: tuple[Path, Path]) -> None:
+    ros, _ = runs
+    again = subprocess.run(experiment("report", str(ros), "--bag", str(ros / "bag")), cwd=REPO,
+                           capture_output=True, text=True, timeout=120)
+    assert again.returncode == 0, again.stderr
+    assert json.loads(again.stdout) == json.loads((ros / "report.json").read_text())["results"]
+    # and the bag holds every episode the run logged, and the critiques the critic applied
+    ends = [m for m in read_messages(ros / "bag", topics=["/lfd/episode"]) if m.message.event == 1]
+    assert len(ends) == len(read_episode_log(ros / "episodes.jsonl"))
+    critiques = list(read_messages(ros / "bag", topics=["/lfd/critique"]))
+    logged = (ros / "critiques.jsonl").read_text().splitlines() if (ros / "critiques.jsonl").exists() else []
+    assert len(critiques) == len(logged)
+
+
+def test_ctrl_c_stops_the_run_cleanly_and_keeps_what_was_done(tmp_path: Path) -> None:
+    process = subprocess.Popen(experiment("run", "--runs", str(tmp_path), "--mode", "ros", "--name", "cut"),
+                               cwd=REPO, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+    log = tmp_path / "cut" / "episodes.jsonl"
+    deadline = time.monotonic() + 120
+    while time.monotonic() < deadline and (not log.exists() or len(log.read_text().splitlines()) < 10):
+        time.sleep(0.2)
+    process.send_signal(signal.SIGINT)
+    output, _ = process.communicate(timeout=60)
+    assert process.returncode == 1, output  # no report, but a clean end
+    assert "interrupted" in output
+    done = read_episode_log(log)
+    assert len(done) >= 10
+    assert "incomplete" in (tmp_path / "cut" / "report.md").read_text()
+    bag = read_messages(tmp_path / "cut" / "bag", topics=["/lfd/episode"])
+    assert len([m for m in bag if m.message.event == 1]) >= len(done)
+    # every node the run started has stopped
+    leftover = subprocess.run(["pgrep", "-f", str(tmp_path)], capture_output=True, text=True)
+    assert leftover.stdout == "", leftover.stdout
+    assert os.path.exists(tmp_path / "cut" / "memory.npz")
