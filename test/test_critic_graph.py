@@ -19,7 +19,14 @@ import pytest
 from lfd_critic.critic_node import CRITIQUE_QOS
 from lfd_critic.critique_log import read_log
 from lfd_critic.plot import AXES_RECT, BAD, GOOD
-from lfd_experiment.graph import NodeProcess, executable_path, node_process, ros_arguments
+from lfd_experiment.graph import (
+    ENDPOINTS,
+    NodeProcess,
+    executable_path,
+    node_process,
+    ros_arguments,
+    wait_for_endpoints,
+)
 from lfd_learner.controller_node import EPISODE_QOS
 from lfd_learner.learner_node import STATUS_QOS
 from lfd_learner.memory_file import load_memory
@@ -128,6 +135,7 @@ def graph(tmp_path_factory: pytest.TempPathFactory) -> Iterator[Graph]:
                                        (ApplyCritique, "/learner/apply_critique")):
                 assert node.create_client(service_type, name).wait_for_service(TIMEOUT), f"no {name}"
             assert wait_for(lambda: graph.status, TIMEOUT), "no learner"
+            wait_for_endpoints(node, ENDPOINTS, TIMEOUT)
             for index in range(TRAINING):
                 graph.run("train", "train", index)
                 assert wait_for(lambda index=index: graph.status[-1].trajectories == index + 1, TIMEOUT)

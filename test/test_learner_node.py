@@ -22,7 +22,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 from geometry_msgs.msg import PoseStamped, Twist, TwistStamped
-from lfd_experiment.graph import NodeProcess, node_process, ros_arguments
+from lfd_experiment.graph import NodeProcess, node_process, ros_arguments, wait_for_endpoints
 from lfd_learner.command import STOP, Command, Limits
 from lfd_learner.controller import Controller, NonFiniteObservation, Step
 from lfd_learner.controller_node import EPISODE_QOS, INPUT_QOS
@@ -290,8 +290,9 @@ def test_a_demonstration_through_the_simulator_becomes_the_memory_file(
                                  RECEIVED)
     reset = node.create_client(Reset, "/simulator/reset")
     assert world.wait_for_learner().datapoints == 0
-    assert wait_for(lambda: node.count_subscribers("/odom") >= 3 and node.count_publishers("/cmd_vel") >= 2,
-                    TIMEOUT), "teacher or learner missing"
+    wait_for_endpoints(node, {
+        topic: ({"simulator"}, {"teacher", "learner"}) for topic in ("/odom", "/ball", "/lfd/episode")
+    } | {"/cmd_vel": ({"teacher", "learner"}, {"simulator", "learner"})}, TIMEOUT)
 
     def run(phase: str, index: int) -> EpisodeEvent:
         response = call_service(reset, Reset.Request(phase=phase, set="train", index=index), TIMEOUT)

@@ -25,7 +25,14 @@ from pathlib import Path
 
 import pytest
 import yaml
-from lfd_experiment.graph import NodeProcess, executable_path, node_process, ros_arguments
+from lfd_experiment.graph import (
+    ENDPOINTS,
+    NodeProcess,
+    executable_path,
+    node_process,
+    ros_arguments,
+    wait_for_endpoints,
+)
 from lfd_learner.command import Command
 from lfd_learner.controller_node import EPISODE_QOS
 from lfd_learner.learner_node import STATUS_QOS
@@ -152,10 +159,8 @@ def _run_session(node: Node, directory: Path, bag: Path, memory_file: Path,
     # Until every node is up and the recorder (on sim time: it subscribes once /clock runs, so
     # after the first reset) records every topic; this first episode is the teacher's own.
     run("teacher", "train", WARM_UP)
-    topics = {"/odom": 4, "/ball": 4, "/cmd_vel": 3, "/lfd/episode": 5, "/lfd/decision": 3,
-              "/lfd/memory": 2, "/lfd/critique": 1}
-    assert wait_for(lambda: all(node.count_subscribers(t) >= n for t, n in topics.items()), TIMEOUT), \
-        {t: node.count_subscribers(t) for t in topics}
+    wait_for_endpoints(node, {topic: (publishers, {*subscribers, "recorder"})
+                              for topic, (publishers, subscribers) in ENDPOINTS.items()}, TIMEOUT)
 
     episodes = [run("train", "train", index) for index in TRAIN]
     datapoints = sum(e.steps for e in episodes)

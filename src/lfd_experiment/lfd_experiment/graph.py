@@ -1,4 +1,5 @@
-"""Starting the graph's nodes as processes, the way `ros2 run` does, and stopping them.
+"""Starting the graph's nodes as processes, the way `ros2 run` does, stopping them, and waiting
+until they have found each other.
 
 An executable is looked up through the ament index exactly as `ros2 run <package> <exe>` looks
 it up: `<prefix of package>/lib/<package>/<exe>`.
@@ -10,11 +11,16 @@ import contextlib
 import os
 import signal
 import subprocess
-from collections.abc import Mapping, Sequence
+import time
+from collections.abc import Iterable, Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 from ament_index_python.packages import get_package_prefix
+
+if TYPE_CHECKING:
+    from rclpy.node import Node
 
 
 class GraphError(RuntimeError):
@@ -149,3 +155,46 @@ def node_process(
     command = [str(executable_path(package, executable)), *arguments]
     log_path = log_dir / f"{name}.log" if log_dir else None
     return NodeProcess(name, command, dict(env) if env is not None else None, log_path)
+
+
+# Which node publishes and which subscribes each topic of the graph (by node name).
+ENDPOINTS: dict[str, tuple[frozenset[str], frozenset[str]]] = {
+    "/odom": (frozenset({"simulator"}), frozenset({"teacher", "learner", "critic"})),
+    "/ball": (frozenset({"simulator"}), frozenset({"teacher", "learner", "critic"})),
+    "/cmd_vel": (frozenset({"teacher", "learner"}), frozenset({"simulator", "learner"})),
+    "/lfd/episode": (frozenset({"simulator"}), frozenset({"teacher", "learner", "critic"})),
+    "/lfd/decision": (frozenset({"learner"}), frozenset({"critic"})),
+    "/lfd/critique": (frozenset({"critic"}), frozenset()),
+    "/clock": (frozenset({"simulator"}), frozenset()),
+}
+
+
+def missing_endpoints(node: Node, expected: Mapping[str, tuple[Iterable[str], Iterable[str]]]) -> list[str]:
+    """The expected endpoints the graph, as node sees it, does not have yet."""
+    missing = []
+    for topic, (publishers, subscribers) in expected.items():
+        have = {info.node_name for info in node.get_publishers_info_by_topic(topic)}
+        missing += [f"{name} publishing {topic}" for name in publishers if name not in have]
+        have = {info.node_name for info in node.get_subscriptions_info_by_topic(topic)}
+        missing += [f"{name} subscribing to {topic}" for name in subscribers if name not in have]
+    return missing
+
+
+def wait_for_endpoints(node: Node, expected: Mapping[str, tuple[Iterable[str], Iterable[str]]],
+                       timeout: float, settle: float = 1.0) -> None:
+    """Wait until the graph has every expected endpoint, then settle s more.
+
+    In lockstep a message published before its reader matched is lost to that reader (volatile
+    durability), so nothing may start before every pair has matched. Seeing an endpoint means
+    its discovery announcement reached this node; the others receive the same announcements at
+    about the same time, and settle is the margin for them to match.
+
+    Raises:
+        GraphError: some endpoint did not appear within timeout s.
+    """
+    deadline = time.monotonic() + timeout
+    while missing := missing_endpoints(node, expected):
+        if time.monotonic() > deadline:
+            raise GraphError(f"the graph is incomplete after {timeout} s: no {', '.join(missing)}")
+        time.sleep(0.05)
+    time.sleep(settle)

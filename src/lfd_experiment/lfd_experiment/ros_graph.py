@@ -24,7 +24,14 @@ from lfd_sim.world import InitialCondition
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
 
-from lfd_experiment.graph import GraphError, NodeProcess, node_process, ros_arguments
+from lfd_experiment.graph import (
+    ENDPOINTS,
+    GraphError,
+    NodeProcess,
+    node_process,
+    ros_arguments,
+    wait_for_endpoints,
+)
 from lfd_msgs.msg import CritiqueRange as CritiqueRangeMsg
 from lfd_msgs.msg import EpisodeEvent, MemoryStatus
 from lfd_msgs.srv import Critique, GetEpisode, Reset
@@ -74,11 +81,16 @@ class RosGraph:
             if not client.wait_for_service(TIMEOUT):
                 self._check_processes()
                 raise GraphError(f"{client.srv_name} did not come up in {TIMEOUT} s")
-        listeners = ["critic"] + (["recorder"] if record else [])
-        self._wait(lambda: all(
-            any(info.node_name == name for info in self.node.get_subscriptions_info_by_topic(topic))
-            for name in listeners for topic in ("/odom", "/ball", "/lfd/episode")),
-            "the critic and recorder to subscribe")
+        expected = dict(ENDPOINTS)
+        expected["/lfd/memory"] = (("learner",), ("experiment",))
+        if record:  # the recorder subscribes to each topic once it has a publisher
+            expected = {topic: (publishers, {*subscribers, "recorder"})
+                        for topic, (publishers, subscribers) in expected.items()}
+        try:
+            wait_for_endpoints(self.node, expected, TIMEOUT)
+        except GraphError:
+            self._check_processes()
+            raise
 
     def _on_episode(self, msg: EpisodeEvent) -> None:
         if msg.event == EpisodeEvent.END:

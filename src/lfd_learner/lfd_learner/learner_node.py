@@ -19,6 +19,7 @@ from pathlib import Path
 
 import numpy as np
 from geometry_msgs.msg import Twist, TwistStamped
+from rclpy.clock import Clock, ClockType
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 from rclpy.serialization import deserialize_message
 
@@ -114,8 +115,9 @@ class LearnerNode(ControllerNode):
             if self._demonstration_complete():
                 self._finish_demonstration()
             else:
-                self._grace_timer = self.create_timer(self.demonstration_grace,
-                                                      self._finish_demonstration)
+                # On the steady clock: sim time stands still after a lockstep run's last step.
+                self._grace_timer = self.create_timer(self.demonstration_grace, self._finish_demonstration,
+                                                      clock=Clock(clock_type=ClockType.STEADY_TIME))
 
     # Recording ----------------------------------------------------------------------------
 
