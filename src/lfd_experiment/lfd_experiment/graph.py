@@ -181,7 +181,7 @@ def missing_endpoints(node: Node, expected: Mapping[str, tuple[Iterable[str], It
 
 
 def wait_for_endpoints(node: Node, expected: Mapping[str, tuple[Iterable[str], Iterable[str]]],
-                       timeout: float, settle: float = 1.0) -> None:
+                       timeout: float, settle: float = 3.5) -> None:
     """Wait until the graph has every expected endpoint, then settle s more.
 
     In lockstep a message published before its reader matched is lost to that reader (volatile

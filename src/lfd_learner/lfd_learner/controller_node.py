@@ -68,7 +68,7 @@ LOCKSTEP_STATE_QOS = INPUT_QOS
 COMMAND_QOS = INPUT_QOS
 EPISODE_QOS = QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE,
                          durability=DurabilityPolicy.TRANSIENT_LOCAL)
-_PENDING = 8  # inputs kept while waiting for their episode's START
+_PENDING = 1000  # inputs kept while waiting for their episode's START (40 s at 25 Hz)
 T = TypeVar("T")
 
 

@@ -165,10 +165,13 @@ class LearnerNode(ControllerNode):
             self.get_logger().warning(f"episode {episode.episode_id} did not end: not recorded")
             return
         recorded = recorder.steps_before(end_ns)
-        if recorded < episode.steps:
-            self.get_logger().warning(f"episode {episode.episode_id}: recorded {recorded} "
-                                      f"of {episode.steps} steps")
-        if recorded == 0:
+        missing = recorder.missing_commands(end_ns) if self.stamped_cmd else 0
+        if recorded < episode.steps or missing:
+            # Stamped commands tell their step: one missing was lost, and a demonstration with
+            # a hole would teach the robot to hold its speed there. Better none.
+            self.get_logger().error(f"episode {episode.episode_id}: {recorded} of {episode.steps} "
+                                    f"steps observed, {missing} without the teacher's command: "
+                                    "not recorded")
             return
         if self._commit(self.learner.with_demonstration(episode.episode_id, recorder, end_ns)):
             self._last_trajectory = episode.episode_id
