@@ -8,11 +8,15 @@ from pathlib import Path
 
 import pytest
 from conftest import CONFIG
+from critic_records import simulate
 from lfd_critic.auto_critic import AutoCritic, AutoCriticConfig
+from lfd_experiment.examples import best_rounds, draw_examples
 from lfd_experiment.headless import HeadlessGraph
 from lfd_experiment.metrics import EpisodeSummary, IncompleteRun, rounds_of, summarize
 from lfd_experiment.protocol import ProtocolConfig, planned_episodes, run_protocol
+from lfd_learner.command import Command
 from lfd_sim.parameter_file import node_parameters
+from lfd_sim.world import InitialCondition
 
 from lfd_sim import initial_conditions
 
@@ -128,7 +132,7 @@ def test_the_protocol_runs_the_episodes_in_the_order_the_figures_are_read_from()
     assert phases[-6:] == [("test", "test")] * 3 + [("test", "critiq")] * 3
     rounds = rounds_of(episodes)
     assert sorted(r.index for r in rounds) == [0, 1, 2]  # every condition of I_critiq once
-    assert all(r.repeats <= config.max_repeats for r in rounds)
+    assert all(r.repeats <= critic.config.max_repeats for r in rounds)
     assert len(episodes) == planned_episodes(sets, config) + sum(r.repeats for r in rounds)
     assert [e.episode_id for e in episodes] == list(range(1, len(episodes) + 1))
     train_steps = sum(round(e.duration / graph.config.dt) for e in episodes if e.phase == "train")
@@ -143,3 +147,27 @@ def test_the_stored_parameters_are_what_the_headless_graph_reads() -> None:
     assert graph.config.dt == 1.0 / simulator["control_rate"]
     assert graph.teacher_phases == ["train", "teacher"]
     assert (graph.learner_phases, graph.record_phases) == (["critique", "test"], ["train"])
+
+
+def test_the_fig6_examples_are_the_critiqued_rounds_that_improved_most(tmp_path: Path) -> None:
+    run = a_run()  # round 1 turns a failure into a success; round 3 stays a failure
+    run.add("critique", "critiq", 7, True, 3.0)  # round 5: shorter by 0.5 s
+    run.add("critique", "critiq", 7, True, 2.5)
+    run.add("critique", "critiq", 8, True, 2.0)  # round 6: longer after critique
+    run.add("critique", "critiq", 8, True, 2.4)
+    chosen = best_rounds(run.episodes, 3)
+    assert [(number, r.index) for number, r in chosen] == [(1, 2), (5, 7)]
+    assert best_rounds(run.episodes, 1) == chosen[:1]
+
+    # Drawn from the executions' records: the first and the last of each chosen round.
+    world = HeadlessGraph(CONFIG / "lfd.yaml").config
+    critic = AutoCritic(AutoCriticConfig(), world)
+    initial = InitialCondition(2.5, 1.0, -0.5, 0.0)
+    records = {e.episode_id: simulate(initial, [Command(1.0, 0.0)] * 40, episode_id=e.episode_id)
+               for e in run.episodes if e.phase == "critique"}
+    drawn = draw_examples(run.episodes, records, critic, tmp_path / "examples", count=2)
+    assert [p.name for p in drawn] == ["round_1_before.png", "round_1_after.png",
+                                       "round_5_before.png", "round_5_after.png"]
+    assert all(p.read_bytes().startswith(b"\x89PNG") for p in drawn)
+    assert draw_examples(run.episodes[:20], records, critic, tmp_path / "none") == []
+    assert not (tmp_path / "none").exists()

@@ -30,6 +30,7 @@ from lfd_learner.memory_file import save_memory
 from lfd_sim.parameter_file import node_parameters
 from lfd_sim.world import InitialCondition, WorldConfig
 
+from lfd_experiment.examples import draw_examples
 from lfd_experiment.headless import HeadlessGraph
 from lfd_experiment.metrics import EpisodeSummary, IncompleteRun, Results, summarize, summary_of_event
 from lfd_experiment.protocol import ProtocolConfig, run_protocol, summary
@@ -103,12 +104,12 @@ def run_once(args: argparse.Namespace, directory: Path, progress: ProgressBar | 
     critic = AutoCritic(AutoCriticConfig.from_parameters(node_parameters(parameters, "auto_critic")), world)
     config = ProtocolConfig(seed=args.seed if args.seed is not None else ProtocolConfig.seed)
     log = EpisodeLog(directory / "episodes.jsonl")
-    records: list[EpisodeRecord] = []
+    records: dict[int, EpisodeRecord] = {}  # the critique executions, for the Fig. 6 examples
 
     def on_episode(record: EpisodeRecord) -> None:
         log.append(summary(record))
         if record.phase == "critique":
-            records.append(record)
+            records[record.episode_id] = record
 
     if args.mode == "ros":
         from lfd_experiment.ros_graph import RosGraph
@@ -140,6 +141,7 @@ def run_once(args: argparse.Namespace, directory: Path, progress: ProgressBar | 
         write_atomically(directory / "report.md", f"# Run {directory.name}: incomplete\n\n{error}\n\n"
                          f"{len(episodes)} episodes ran; they are in episodes.jsonl.\n")
         return None
+    draw_examples(episodes, records, critic, directory / "examples")
     write_report(directory, results, run_info)
     return results
 

@@ -33,7 +33,6 @@ class Graph(Protocol):
 @dataclass(frozen=True)
 class ProtocolConfig:
     test_every: int = 20  # n of section 5.3: test on I_test after every n critique rounds
-    max_repeats: int = 5  # critiques of one round before the critic gives up on it
     seed: int = 2007  # order of the critique rounds
 
 
@@ -91,7 +90,7 @@ def run_protocol(graph: Graph, sets: dict[str, list[InitialCondition]], critic: 
         assessment = critic.assess(record)
         repeats = 0
         while not (assessment.satisfied or assessment.give_up) and assessment.ranges \
-                and repeats < config.max_repeats:
+                and repeats < critic.config.max_repeats:
             graph.critique(record, assessment.ranges)
             repeats += 1
             record = run("critique", initial)

@@ -1,6 +1,6 @@
 """A run's report: report.md (the paper's Tables 2-6 side by side with the paper's numbers),
 report.json (the same figures), and the plots of Fig. 7 (learning curve) and Fig. 8 (effective
-critiques)."""
+critiques); report.md also shows the Fig. 6 examples of examples.py found in the run's examples/."""
 
 from __future__ import annotations
 
@@ -8,7 +8,7 @@ import json
 import math
 import os
 import tempfile
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
 from pathlib import Path
 
 import matplotlib
@@ -38,7 +38,7 @@ def _table(header: list[str], rows: list[list[str]]) -> str:
     return "\n".join(lines)
 
 
-def markdown(results: Results, run: Mapping[str, object]) -> str:
+def markdown(results: Results, run: Mapping[str, object], examples: Sequence[Path] = ()) -> str:
     """report.md: every table with our figure and the paper's side by side."""
     sets = results.sets
     out = [f"# Learning by demonstration with critique: run {run['name']}", ""]
@@ -84,7 +84,17 @@ def markdown(results: Results, run: Mapping[str, object]) -> str:
             f"- after rounds: {curve}; teacher {_f(results.teacher_test)}",
             "", "![learning curve](learning_curve.png)", "",
             "![effective critiques](effective_critiques.png)", ""]
-    return "\n".join(out)
+    out += ["## Executions before and after critique (Fig. 6)", "",
+            "The critiqued rounds whose last execution improved most on the first; red: flagged "
+            "bad by the automated critic.", ""]
+    out += [f"![{png.stem}](examples/{png.name})" for png in examples] or ["No critiqued round improved."]
+    return "\n".join(out + [""])
+
+
+def _round_order(png: Path) -> tuple[int, bool]:
+    """round_<n>_before.png, round_<n>_after.png: by round, before first."""
+    _, number, when = png.stem.split("_")
+    return int(number), when == "after"
 
 
 def plot_learning_curve(results: Results, path: Path) -> None:
@@ -116,7 +126,8 @@ def plot_effective_critiques(results: Results, path: Path) -> None:
 
 def write_report(directory: Path, results: Results, run: Mapping[str, object]) -> None:
     """report.md, report.json and the two plots in directory."""
-    write_atomically(directory / "report.md", markdown(results, run))
+    examples = sorted((directory / "examples").glob("*.png"), key=_round_order)
+    write_atomically(directory / "report.md", markdown(results, run, examples))
     write_atomically(directory / "report.json",
                      json.dumps({"run": dict(run), "results": results.to_dict(), "paper": PAPER},
                                 indent=2, default=str))
