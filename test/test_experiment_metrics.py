@@ -98,6 +98,9 @@ def test_the_tables_by_hand() -> None:
     assert results.pre_post == [("1-2", 50.0, 50.0), ("3-4", 50.0, 50.0)]
     assert results.pre_post_average == (50.0, 50.0)
     assert results.effective_curve == [(1, 1, 1), (2, 1, 1), (3, 1, 2), (4, 1, 2)]
+    assert results.targets() == {"critique improves the learner": True,
+                                 "the final learner beats the teacher": True,
+                                 "executions get shorter after critique": True}
 
 
 def test_no_common_success_gives_no_length() -> None:
@@ -108,6 +111,17 @@ def test_no_common_success_gives_no_length() -> None:
     assert results.sets["test"].length_conditions == 0
     assert math.isnan(results.sets["test"].length["final"])
     assert math.isnan(results.sets["test"].improvement["over_teacher"])
+    assert not results.targets()["executions get shorter after critique"]
+    assert results.targets()["the final learner beats the teacher"]  # 100 % against 0 %
+
+
+def test_a_final_test_no_better_than_the_first_misses_the_targets() -> None:
+    run = a_run()
+    first_test = [e for e in run.episodes if (e.phase, e.set) == ("test", "test")][:4]
+    run.block("test", "test", [e.success for e in first_test], [e.duration for e in first_test])
+    run.block("test", "critiq", [True] * 4)
+    targets = summarize(run.episodes, test_every=2).targets()
+    assert targets == dict.fromkeys(targets, False)
 
 
 def test_an_unfinished_run_is_refused() -> None:

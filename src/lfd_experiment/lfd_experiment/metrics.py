@@ -181,8 +181,17 @@ class Results:
     pre_post_average: tuple[float, float]
     effective_curve: list[tuple[int, int, int]]  # (round, effective so far, critiqued so far)
 
+    def targets(self) -> dict[str, bool]:
+        """Issue 6's targets, on I_test: met or not."""
+        test = self.sets["test"]
+        return {
+            "critique improves the learner": test.success["final"] > test.success["initial"],
+            "the final learner beats the teacher": test.success["final"] > test.success["teacher"],
+            "executions get shorter after critique": test.length_reduction["over_self"] > 0.0,
+        }
+
     def to_dict(self) -> dict:
-        return asdict(self)
+        return {**asdict(self), "targets": self.targets()}
 
 
 def _set_results(initial: list[EpisodeSummary], final: list[EpisodeSummary],

@@ -45,6 +45,9 @@ def markdown(results: Results, run: Mapping[str, object], examples: Sequence[Pat
     out += [f"- {key}: {value}" for key, value in run.items() if key != "name"]
     out += ["", "Ours are measured on this simulator, the teacher included; the paper's come from its",
             "own simulator and teacher. Compare each of ours with our teacher before the paper's.", ""]
+    out += ["## Targets, on I_test", ""]
+    out += [f"- {target}: {'met' if met else 'MISSED'}" for target, met in results.targets().items()]
+    out += [""]
 
     def side_by_side(table: str, columns: tuple[str, ...], unit: str) -> list[list[str]]:
         return [[SET_TITLES[name]] + [f"{_f(getattr(sets[name], table)[c], unit)} "
