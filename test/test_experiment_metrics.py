@@ -3,7 +3,9 @@ built by hand, and the protocol's order of episodes (lfd_experiment.protocol).""
 
 from __future__ import annotations
 
+import json
 import math
+import statistics
 from pathlib import Path
 
 import pytest
@@ -18,6 +20,7 @@ from lfd_learner.command import Command
 from lfd_sim.parameter_file import node_parameters
 from lfd_sim.world import InitialCondition
 
+from lfd_experiment import cli
 from lfd_sim import initial_conditions
 
 SUCCESS, OUT = 1, 2
@@ -185,3 +188,18 @@ def test_the_fig6_examples_are_the_critiqued_rounds_that_improved_most(tmp_path:
     assert all(p.read_bytes().startswith(b"\x89PNG") for p in drawn)
     assert draw_examples(run.episodes[:20], records, critic, tmp_path / "none") == []
     assert not (tmp_path / "none").exists()
+
+
+def test_a_sweep_gives_the_mean_and_spread_of_its_seeds_runs(tmp_path: Path) -> None:
+    assert cli.main(["sweep", "--seeds", "1", "2", "--conditions", "4", "--runs", str(tmp_path),
+                     "--name", "sweep"]) == 0
+    sweep = json.loads((tmp_path / "sweep" / "sweep.json").read_text())
+    runs = [json.loads((tmp_path / "sweep" / f"seed-{seed}" / "report.json").read_text())["results"]
+            for seed in (1, 2)]
+    for key, figure in sweep["figures"].items():
+        table, name, column = key.split(".")
+        values = [r["sets"][name][table][column] for r in runs]
+        assert figure["mean"] == pytest.approx(statistics.fmean(values), nan_ok=True)
+        assert figure["std"] == pytest.approx(statistics.pstdev(values), nan_ok=True)
+    assert sweep["targets_met"] == {target: sum(r["targets"][target] for r in runs)
+                                    for target in runs[0]["targets"]}

@@ -168,19 +168,28 @@ def command_sweep(args: argparse.Namespace) -> int:
         results = run_once(run_args, seed_directory, None)
         per_seed[seed] = results
         print(f"seed {seed}: done", file=sys.stderr)
+    if any(r is None for r in per_seed.values()):
+        print(f"{directory}: a seed's run did not finish; no sweep figures", file=sys.stderr)
+        return 1
     figures = {}
+    columns = {"success": ("initial", "final", "teacher"), "improvement": ("over_self", "over_teacher"),
+               "length": ("initial", "final", "teacher"), "length_reduction": ("over_self", "over_teacher")}
     for name in ("critiq", "test"):
-        for table in ("success", "length"):
-            for column in ("initial", "final", "teacher"):
+        for table, names in columns.items():
+            for column in names:
                 values = [getattr(r.sets[name], table)[column] for r in per_seed.values()]
                 figures[f"{table}.{name}.{column}"] = (statistics.fmean(values), statistics.pstdev(values))
+    met = {target: sum(r.targets()[target] for r in per_seed.values())
+           for target in next(iter(per_seed.values())).targets()}
     lines = [f"# Sweep over seeds {', '.join(map(str, args.seeds))} (headless)", "",
              "| figure | mean | std |", "|---|---|---|"]
     lines += [f"| {key} | {mean:.2f} | {std:.2f} |" for key, (mean, std) in figures.items()]
+    lines += ["", "Targets on I_test, met in how many seeds:", ""]
+    lines += [f"- {target}: {count} of {len(per_seed)}" for target, count in met.items()]
     write_atomically(directory / "sweep.md", "\n".join(lines) + "\n")
     write_atomically(directory / "sweep.json", json.dumps(
-        {"seeds": args.seeds, "figures": {k: {"mean": m, "std": s} for k, (m, s) in figures.items()}},
-        indent=2))
+        {"seeds": args.seeds, "figures": {k: {"mean": m, "std": s} for k, (m, s) in figures.items()},
+         "targets_met": met}, indent=2))
     print(f"{directory}/sweep.md")
     print("\n".join(lines))
     return 0
