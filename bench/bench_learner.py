@@ -16,7 +16,7 @@ Medians over repeats. Run from the workspace root after `source install/setup.ba
 
     python bench/bench_learner.py [--repeats 5] [--steps 3000] [--parts nn policy dds]
 
-It uses ROS_DOMAIN_ID (default 111) and localhost-only discovery. On a shared, loaded machine
+It uses ROS_DOMAIN_ID (default 114) and localhost-only discovery. On a shared, loaded machine
 the latency's p99 measures the scheduler (a step that has to wait for another process's time
 slice takes about 4 ms); as root, `chrt -f 10 python bench/bench_learner.py --parts dds` runs
 this script and the learner it starts at a real-time priority, which shows the latency of the
@@ -33,7 +33,7 @@ import time
 from collections.abc import Callable
 from pathlib import Path
 
-os.environ.setdefault("ROS_DOMAIN_ID", "111")
+os.environ.setdefault("ROS_DOMAIN_ID", "114")
 os.environ.setdefault("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")
 
 import numpy as np

@@ -1,21 +1,40 @@
 """Pairing odometry and ball poses into control steps (exact and latest), ball frames, and the
-inputs read from their serialized bytes."""
+inputs, commands and decisions read from their serialized bytes."""
 
 from __future__ import annotations
 
+import dataclasses
 import math
+from pathlib import Path
+from typing import TypeVar
 
 import numpy as np
 import pytest
-from geometry_msgs.msg import PoseStamped
+from geometry_msgs.msg import PoseStamped, Twist, TwistStamped
+from lfd_learner.command import Command
+from lfd_learner.controller import Step
 from lfd_learner.geometry import Pose2D
 from lfd_learner.inputs import BallPose, FrameError, Inputs, InputSync, Odometry, pair
-from lfd_learner.messages import ball_from_cdr, ball_from_msg, odometry_from_cdr, odometry_from_msg
+from lfd_learner.messages import (
+    ball_from_cdr,
+    ball_from_msg,
+    command_from_cdr,
+    command_from_twist,
+    decision_from_cdr,
+    decision_msg,
+    odometry_from_cdr,
+    odometry_from_msg,
+    step_from_decision,
+    to_time,
+    twist_from_command,
+)
 from nav_msgs.msg import Odometry as OdometryMsg
 from rclpy.serialization import serialize_message
-from rosbags.typesys import Stores, get_typestore
+from rosbags.typesys import Stores, get_types_from_msg, get_typestore
 
 ROBOT = Pose2D(1.0, 2.0, math.pi / 2)
+DECISION_MSG = Path(__file__).resolve().parents[1] / "src" / "lfd_msgs" / "msg" / "Decision.msg"
+T = TypeVar("T")
 
 
 def odometry(stamp_ns: int, pose: Pose2D = ROBOT) -> Odometry:
@@ -193,3 +212,85 @@ def test_other_encodings_are_left_to_rclpy() -> None:
     data[1] = 0x07  # XCDR2 little-endian: alignment rules differ
     assert ball_from_cdr(bytes(data)) is None
     assert odometry_from_cdr(bytes(data)) is None
+
+
+# Commands and decisions read from their bytes.
+
+STAMPS = (0, 1, -1, 1_234_567_890_123_456, (2**31 - 1) * 1_000_000_000 + 999_999_999,
+          -(2**31) * 1_000_000_000)
+FRAMES = tuple("f" * n for n in range(10)) + ("base_link_with_a_long_name",)
+
+
+def stamped(msg: T, stamp_ns: int, frame_id: str) -> T:
+    msg.header.stamp, msg.header.frame_id = to_time(stamp_ns), frame_id
+    return msg
+
+
+def random_step(rng: np.random.Generator, groups: int, stamp_ns: int) -> Step:
+    return Step(stamp_ns=stamp_ns, index=int(rng.integers(0, 2**32)), observation=rng.normal(size=6),
+                command=Command(*rng.normal(size=2)),
+                datapoints=tuple(int(j) for j in rng.integers(0, 2**32, size=groups)),
+                distances=tuple(float(d) for d in rng.normal(size=groups)))
+
+
+def comparable(step: Step) -> Step:
+    """The step with its observation as a tuple (steps with arrays do not compare with ==)."""
+    return dataclasses.replace(step, observation=tuple(step.observation))
+
+
+def test_commands_and_decisions_read_from_their_bytes_equal_the_decoded_messages() -> None:
+    """Every frame-name length up to 9, with every component of the twists set (only v and
+    omega are read)."""
+    rng = np.random.default_rng(6)
+    for stamp in STAMPS:
+        for frame_id in FRAMES:
+            twist = Twist()
+            twist.linear.x, twist.linear.y, twist.linear.z = rng.normal(scale=10.0, size=3)
+            twist.angular.x, twist.angular.y, twist.angular.z = rng.normal(scale=10.0, size=3)
+            msg = stamped(TwistStamped(twist=twist), stamp, frame_id)
+            assert command_from_cdr(serialize_message(msg), stamped=True) == (stamp, command_from_twist(msg))
+            assert command_from_cdr(serialize_message(twist), stamped=False) == \
+                (None, command_from_twist(twist))
+            for groups in (0, 1, 2, 3, 1000):
+                step = random_step(rng, groups, stamp)
+                decision = stamped(decision_msg(step, 7, 2**32 - 1), stamp, frame_id)
+                decision.command.linear.y = decision.command.angular.x = 1.0
+                episode_id, read, revision = decision_from_cdr(serialize_message(decision))
+                assert (episode_id, comparable(read), revision) == (7, comparable(step), 2**32 - 1)
+                assert comparable(read) == comparable(step_from_decision(decision))
+
+
+def test_big_endian_commands_and_decisions_are_read_too() -> None:
+    store = get_typestore(Stores.ROS2_JAZZY)
+    store.register(get_types_from_msg(DECISION_MSG.read_text(), "lfd_msgs/msg/Decision"))
+
+    def big_endian(msg: object, typename: str) -> bytes:
+        big = bytes(store.serialize_cdr(store.deserialize_cdr(bytes(serialize_message(msg)), typename),
+                                        typename, little_endian=False))
+        assert big[:2] == b"\x00\x00"
+        return big
+
+    rng = np.random.default_rng(7)
+    command = Command(*rng.normal(size=2))
+    twist = stamped(TwistStamped(twist=twist_from_command(command)), 123_456_789_012, "base_link")
+    assert command_from_cdr(big_endian(twist, "geometry_msgs/msg/TwistStamped"), stamped=True) == \
+        (123_456_789_012, command)
+    assert command_from_cdr(big_endian(twist.twist, "geometry_msgs/msg/Twist"), stamped=False) == \
+        (None, command)
+    for groups in (0, 3):
+        step = random_step(rng, groups, 123_456_789_012)
+        data = big_endian(decision_msg(step, 4, 5), "lfd_msgs/msg/Decision")
+        episode_id, read, revision = decision_from_cdr(data)
+        assert (episode_id, comparable(read), revision) == (4, comparable(step), 5)
+
+
+def test_commands_and_decisions_in_other_encodings_are_left_to_rclpy() -> None:
+    twist = twist_from_command(Command(1.0, 2.0))
+    step = random_step(np.random.default_rng(8), 2, 5)
+    for msg, read in ((twist, lambda data: command_from_cdr(data, stamped=False)),
+                      (stamped(TwistStamped(twist=twist), 5, "odom"),
+                       lambda data: command_from_cdr(data, stamped=True)),
+                      (decision_msg(step, 1, 0), decision_from_cdr)):
+        data = bytearray(serialize_message(msg))
+        data[1] = 0x07  # XCDR2 little-endian
+        assert read(bytes(data)) is None

@@ -41,12 +41,21 @@ from pathlib import Path
 
 from geometry_msgs.msg import PoseStamped
 from lfd_learner.controller_node import EPISODE_QOS, spin
-from lfd_learner.messages import ball_from_msg, odometry_from_msg, step_from_decision, to_time
+from lfd_learner.messages import (
+    ball_from_cdr,
+    ball_from_msg,
+    decision_from_cdr,
+    odometry_from_cdr,
+    odometry_from_msg,
+    step_from_decision,
+    to_time,
+)
 from nav_msgs.msg import Odometry
 from rcl_interfaces.msg import ParameterDescriptor, ParameterType
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
+from rclpy.serialization import deserialize_message
 
 from lfd_critic.critique_log import CritiqueEntry, CritiqueLog
 from lfd_critic.episode import DECISION_PHASES, EpisodeError, EpisodeStore
@@ -129,9 +138,11 @@ class CriticNode(Node):
         self.frame_id = "odom"  # of the odometry, for the paths; updated as odometry arrives
         inputs = QoSProfile(depth=depth, reliability=ReliabilityPolicy.RELIABLE)
         self.create_subscription(EpisodeEvent, "lfd/episode", self._on_episode, EPISODE_QOS)
-        self.create_subscription(Odometry, "odom", self._on_odometry, inputs)
-        self.create_subscription(PoseStamped, "ball", self._on_ball, inputs)
-        self.create_subscription(Decision, "lfd/decision", self._on_decision, inputs)
+        # Raw: the per-step messages are read from their bytes (lfd_learner.messages), several
+        # times faster than rclpy builds the messages.
+        self.create_subscription(Odometry, "odom", self._on_odometry, inputs, raw=True)
+        self.create_subscription(PoseStamped, "ball", self._on_ball, inputs, raw=True)
+        self.create_subscription(Decision, "lfd/decision", self._on_decision, inputs, raw=True)
         self.critique_publisher = self.create_publisher(CritiqueMsg, "lfd/critique", CRITIQUE_QOS)
         self.create_service(ListEpisodes, "~/list_episodes", self._on_list_episodes)
         self.create_service(GetEpisode, "~/get_episode", self._on_get_episode)
@@ -152,15 +163,20 @@ class CriticNode(Node):
         else:
             self.store.end(info)
 
-    def _on_odometry(self, msg: Odometry) -> None:
-        self.frame_id = msg.header.frame_id
-        self.store.add_odometry(odometry_from_msg(msg))
+    def _on_odometry(self, data: bytes) -> None:
+        odometry = odometry_from_cdr(data) or odometry_from_msg(deserialize_message(data, Odometry))
+        self.frame_id = odometry.frame_id
+        self.store.add_odometry(odometry)
 
-    def _on_ball(self, msg: PoseStamped) -> None:
-        self.store.add_ball(ball_from_msg(msg))
+    def _on_ball(self, data: bytes) -> None:
+        self.store.add_ball(ball_from_cdr(data) or ball_from_msg(deserialize_message(data, PoseStamped)))
 
-    def _on_decision(self, msg: Decision) -> None:
-        self.store.add_decision(msg.episode_id, step_from_decision(msg), msg.memory_revision)
+    def _on_decision(self, data: bytes) -> None:
+        decision = decision_from_cdr(data)
+        if decision is None:
+            msg = deserialize_message(data, Decision)
+            decision = msg.episode_id, step_from_decision(msg), msg.memory_revision
+        self.store.add_decision(*decision)
 
     # Services -----------------------------------------------------------------------------
 

@@ -50,6 +50,8 @@ from lfd_learner.inputs import FrameError, Inputs, InputSync
 from lfd_learner.messages import (
     ball_from_cdr,
     ball_from_msg,
+    command_from_cdr,
+    command_from_twist,
     odometry_from_cdr,
     odometry_from_msg,
     set_time,
@@ -292,6 +294,16 @@ class ControllerNode(Node):
         response.success = True
         response.message = "enabled" if self.enabled else "disabled: sending zero commands"
         return response
+
+
+def command_from_data(data: bytes, stamped: bool) -> tuple[int | None, Command]:
+    """The stamp (ns; None for a Twist) and command of a serialized Twist or TwistStamped from
+    cmd_vel: read from its bytes, or decoded by rclpy when they are not plain CDR."""
+    read = command_from_cdr(data, stamped)
+    if read is None:
+        msg = deserialize_message(data, TwistStamped if stamped else Twist)
+        read = to_ns(msg.header.stamp) if stamped else None, command_from_twist(msg)
+    return read
 
 
 def spin(node_factory: Callable[[], Node], args: list[str] | None = None) -> None:

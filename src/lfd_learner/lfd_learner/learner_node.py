@@ -18,20 +18,18 @@ from collections import deque
 from pathlib import Path
 
 import numpy as np
-from geometry_msgs.msg import Twist, TwistStamped
 from rclpy.clock import Clock, ClockType
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
-from rclpy.serialization import deserialize_message
 
 from lfd_learner.command import Command
 from lfd_learner.controller import Step
-from lfd_learner.controller_node import INPUT_QOS, ControllerNode, Episode, Role, spin
+from lfd_learner.controller_node import INPUT_QOS, ControllerNode, Episode, Role, command_from_data, spin
 from lfd_learner.critique_update import CritiqueError
 from lfd_learner.demonstration import DemonstrationRecorder
 from lfd_learner.learner import Learner
 from lfd_learner.memory import Memory
 from lfd_learner.memory_file import MemoryFileError, load_memory, save_memory
-from lfd_learner.messages import command_from_twist, decision_msg, to_ns, to_time
+from lfd_learner.messages import decision_msg, to_time
 from lfd_msgs.msg import Decision, EpisodeEvent, MemoryStatus
 from lfd_msgs.srv import ApplyCritique
 
@@ -130,9 +128,9 @@ class LearnerNode(ControllerNode):
     def _on_teacher_command(self, data: bytes) -> None:
         if self._driving():
             return  # the learner's own command
-        msg: Twist | TwistStamped = deserialize_message(data, self._cmd_type)
-        stamp = to_ns(msg.header.stamp) if self.stamped_cmd else self.get_clock().now().nanoseconds
-        command = command_from_twist(msg)
+        stamp, command = command_from_data(data, self.stamped_cmd)
+        if stamp is None:
+            stamp = self.get_clock().now().nanoseconds
         if self._recording is None:
             self._early_commands.append((stamp, command))
             return

@@ -69,8 +69,17 @@ def _cdr_header(data: bytes) -> tuple[str, int, str, int] | None:
     return order, sec * 1_000_000_000 + nanosec, frame_id, offset
 
 
-def _cdr_doubles(data: bytes, order: str, offset: int, count: int) -> tuple[float, ...]:
-    return struct.unpack_from(f"{order}{count}d", data, _PAYLOAD + _aligned(offset, 8))
+def _cdr_array(data: bytes, order: str, offset: int, code: str, count: int) -> tuple[tuple, int]:
+    """count values of struct code ("I" uint32, "d" float64) at offset, and the offset after them."""
+    size = struct.calcsize(code)
+    offset = _aligned(offset, size)
+    return struct.unpack_from(f"{order}{count}{code}", data, _PAYLOAD + offset), offset + count * size
+
+
+def _cdr_sequence(data: bytes, order: str, offset: int, code: str) -> tuple[tuple, int]:
+    """The values of a sequence (its uint32 length, then its elements) at offset, and the offset after it."""
+    (count,), offset = _cdr_array(data, order, offset, "I", 1)
+    return _cdr_array(data, order, offset, code, count)
 
 
 def odometry_from_cdr(data: bytes) -> Odometry | None:
@@ -80,7 +89,7 @@ def odometry_from_cdr(data: bytes) -> Odometry | None:
         return None
     order, stamp_ns, frame_id, offset = header
     child_frame_id, offset = _cdr_string(data, order, offset)
-    x, y, _, qx, qy, qz, qw = _cdr_doubles(data, order, offset, 7)  # pose.pose
+    (x, y, _, qx, qy, qz, qw), _ = _cdr_array(data, order, offset, "d", 7)  # pose.pose
     return Odometry(stamp_ns, frame_id, child_frame_id, Pose2D(x, y, yaw_from_quaternion(qx, qy, qz, qw)))
 
 
@@ -90,8 +99,41 @@ def ball_from_cdr(data: bytes) -> BallPose | None:
     if header is None:
         return None
     order, stamp_ns, frame_id, offset = header
-    x, y = _cdr_doubles(data, order, offset, 2)  # pose.position
+    (x, y), _ = _cdr_array(data, order, offset, "d", 2)  # pose.position
     return BallPose(stamp_ns, frame_id, x, y)
+
+
+def command_from_cdr(data: bytes, stamped: bool) -> tuple[int | None, Command] | None:
+    """The stamp (ns; None for a Twist) and command_from_twist of a serialized
+    geometry_msgs/TwistStamped (stamped) or Twist (None: not plain CDR)."""
+    if stamped:
+        header = _cdr_header(data)
+        if header is None:
+            return None
+        order, stamp_ns, _, offset = header
+    else:
+        order, stamp_ns, offset = _CDR_BYTE_ORDER.get(bytes(data[:2])), None, 0
+        if order is None:
+            return None
+    (v, _, _, _, _, omega), _ = _cdr_array(data, order, offset, "d", 6)  # linear, angular
+    return stamp_ns, Command(v, omega)
+
+
+def decision_from_cdr(data: bytes) -> tuple[int, Step, int] | None:
+    """The episode id, step_from_decision and memory revision of a serialized lfd_msgs/Decision
+    (None: not plain CDR)."""
+    header = _cdr_header(data)
+    if header is None:
+        return None
+    order, stamp_ns, _, offset = header
+    (episode_id, index, memory_revision), offset = _cdr_array(data, order, offset, "I", 3)
+    observation, offset = _cdr_array(data, order, offset, "d", 6)
+    datapoints, offset = _cdr_sequence(data, order, offset, "I")
+    distances, offset = _cdr_sequence(data, order, offset, "d")
+    (v, _, _, _, _, omega), _ = _cdr_array(data, order, offset, "d", 6)  # command
+    step = Step(stamp_ns=stamp_ns, index=index, observation=np.array(observation, dtype=np.float64),
+                command=Command(v, omega), datapoints=datapoints, distances=distances)
+    return episode_id, step, memory_revision
 
 
 def twist_from_command(command: Command) -> Twist:

@@ -26,9 +26,9 @@ from pathlib import Path
 
 from geometry_msgs.msg import PoseStamped, Twist, TwistStamped
 from lfd_learner.command import STOP, Command
-from lfd_learner.controller_node import EPISODE_QOS, INPUT_QOS, LOCKSTEP_STATE_QOS, spin
+from lfd_learner.controller_node import EPISODE_QOS, INPUT_QOS, LOCKSTEP_STATE_QOS, command_from_data, spin
 from lfd_learner.geometry import quaternion_from_yaw
-from lfd_learner.messages import command_from_twist, set_time, to_ns, to_time
+from lfd_learner.messages import set_time, to_time
 from nav_msgs.msg import Odometry
 from rclpy.node import Node
 from rclpy.qos import QoSProfile, ReliabilityPolicy
@@ -136,8 +136,9 @@ class SimulatorNode(Node):
         self.odom_publisher = self.create_publisher(Odometry, "odom", state_qos)
         self.ball_publisher = self.create_publisher(PoseStamped, "ball", state_qos)
         self.episode_publisher = self.create_publisher(EpisodeEvent, "lfd/episode", EPISODE_QOS)
-        cmd_type = TwistStamped if self.stamped_cmd else Twist
-        self.create_subscription(cmd_type, "cmd_vel", self._on_command, INPUT_QOS)
+        # Raw: a command is read from its bytes (lfd_learner.messages), faster than rclpy builds it.
+        self.create_subscription(TwistStamped if self.stamped_cmd else Twist, "cmd_vel",
+                                 self._on_command, INPUT_QOS, raw=True)
         self.create_service(Reset, "~/reset", self._on_reset)
         if self.lockstep:
             self.clock_publisher = self.create_publisher(Clock, "/clock", state_qos)
@@ -154,21 +155,22 @@ class SimulatorNode(Node):
 
     # Commands -----------------------------------------------------------------------------
 
-    def _on_command(self, msg: Twist | TwistStamped) -> None:
+    def _on_command(self, data: bytes) -> None:
         if self.episode is None:
             self.get_logger().warning("no episode is running: command ignored (call ~/reset)",
                                       throttle_duration_sec=5.0)
             return
+        stamp_ns, command = command_from_data(data, self.stamped_cmd)
         if self.lockstep:
-            if self.stamped_cmd and to_ns(msg.header.stamp) != self._stamp_ns:
+            if self.stamped_cmd and stamp_ns != self._stamp_ns:
                 return  # a command for another step than the current one
             if self._fresh_command:
                 return  # this step already has its command
-            self._command = self._checked(command_from_twist(msg))
+            self._command = self._checked(command)
             self._fresh_command = True
             self._advance()
         else:
-            self._command = self._checked(command_from_twist(msg))
+            self._command = self._checked(command)
             self._command_ns = self.get_clock().now().nanoseconds
 
     def _checked(self, command: Command) -> Command:
