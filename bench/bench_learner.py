@@ -83,10 +83,11 @@ def bench_nearest_neighbour(repeats: int) -> None:
     for n in SIZES:
         points = rng.uniform(0.0, 1.0, size=(n, 3))
         m = random_m(rng, n)
-        m_list = m.tolist()
+        m_list = m.tolist()  # as the policy passes it: both forms (query's docstring)
         index = ScaledNearestNeighbour(points)
         queries = rng.uniform(0.0, 1.0, size=(2000, 3))
-        tree = per_query_us(lambda z, index=index, m=m_list: index.query(z, m), queries, repeats)
+        tree = per_query_us(lambda z, index=index, m=m, m_list=m_list: index.query(z, m, m_list),
+                            queries, repeats)
         brute_queries = queries[: max(10, 2_000_000 // n)]
         brute = per_query_us(lambda z, points=points, m=m: brute_force_nearest(z, points, m),
                              brute_queries, repeats)

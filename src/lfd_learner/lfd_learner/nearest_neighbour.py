@@ -67,7 +67,8 @@ class ScaledNearestNeighbour:
         Args:
             z: the query, in the same coordinates as the datapoints.
             m: the scaling factor of every datapoint, each >= 1 (the memory keeps that
-                invariant).
+                invariant); pass an array: a list is converted whole whenever the search goes
+                beyond the first few candidates.
             m_list: the same factors as a list, which the first, small search reads faster.
         """
         n = len(self._rows)
