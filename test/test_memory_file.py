@@ -5,7 +5,6 @@ from __future__ import annotations
 import io
 import json
 import os
-import tempfile
 import zipfile
 from pathlib import Path
 
@@ -135,10 +134,14 @@ def test_no_room_for_the_temporary_leaves_the_old_file(tmp_path: Path,
     save_memory(example(seed=1), path)
     before = path.read_bytes()
 
-    def refuse(**kwargs: object) -> None:
-        raise PermissionError(f"cannot create a file in {kwargs['dir']}")
+    real_open = os.open
 
-    monkeypatch.setattr(tempfile, "mkstemp", refuse)
+    def refuse(file: object, flags: int, *args: object) -> int:
+        if flags & os.O_CREAT:
+            raise PermissionError(f"cannot create {file}")
+        return real_open(file, flags, *args)
+
+    monkeypatch.setattr(os, "open", refuse)
     with pytest.raises(PermissionError):
         save_memory(example(seed=2), path)
     assert path.read_bytes() == before

@@ -10,12 +10,11 @@ from __future__ import annotations
 import argparse
 import csv
 import io
-import os
 import sys
-import tempfile
 from collections.abc import Sequence
 from pathlib import Path
 
+from lfd_learner.atomic_file import write_atomically
 from lfd_learner.memory import LOOKUPS, Memory
 from lfd_learner.memory_file import MemoryFileError, load_memory, save_memory
 
@@ -143,15 +142,7 @@ def write_csv(steps: Sequence[EvaluatedStep], path: Path) -> None:
         writer.writerow((s.episode_id, s.phase, s.step, s.stamp_ns, s.recorded.v, s.recorded.omega,
                          s.policy.v, s.policy.omega, ";".join(map(str, s.datapoints)),
                          ";".join(map(repr, s.distances))))
-    path = Path(path)
-    fd, temporary = tempfile.mkstemp(prefix=f".{path.name}.", dir=path.parent)
-    try:
-        with os.fdopen(fd, "w", encoding="utf-8") as file:
-            file.write(text.getvalue())
-        os.replace(temporary, path)
-    except BaseException:
-        Path(temporary).unlink(missing_ok=True)
-        raise
+    write_atomically(Path(path), text.getvalue())
 
 
 def summary(steps: Sequence[EvaluatedStep]) -> list[str]:

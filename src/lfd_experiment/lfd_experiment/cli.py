@@ -26,6 +26,7 @@ from pathlib import Path
 
 from lfd_critic.auto_critic import AutoCritic, AutoCriticConfig
 from lfd_critic.episode import EpisodeRecord
+from lfd_learner.atomic_file import write_atomically
 from lfd_learner.memory_file import save_memory
 from lfd_sim.parameter_file import node_parameters
 from lfd_sim.world import InitialCondition, WorldConfig
@@ -34,7 +35,7 @@ from lfd_experiment.examples import draw_examples
 from lfd_experiment.headless import HeadlessGraph
 from lfd_experiment.metrics import EpisodeSummary, IncompleteRun, Results, summarize, summary_of_event
 from lfd_experiment.protocol import ProtocolConfig, run_protocol, summary
-from lfd_experiment.report import write_atomically, write_report
+from lfd_experiment.report import write_report
 from lfd_experiment.run_directory import EpisodeLog, new_run_directory, read_episode_log, write_parameters
 from lfd_msgs.msg import EpisodeEvent
 from lfd_sim import initial_conditions

@@ -6,12 +6,11 @@ from __future__ import annotations
 
 import json
 import math
-import os
-import tempfile
 from collections.abc import Mapping, Sequence
 from pathlib import Path
 
 import matplotlib
+from lfd_learner.atomic_file import write_atomically
 
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt
@@ -19,13 +18,6 @@ import matplotlib.pyplot as plt
 from lfd_experiment.metrics import PAPER, Results
 
 SET_TITLES = {"critiq": "I_critiq", "test": "I_test"}
-
-
-def write_atomically(path: Path, text: str) -> None:
-    fd, temporary = tempfile.mkstemp(prefix=f".{path.name}.", dir=path.parent)
-    with os.fdopen(fd, "w") as file:
-        file.write(text)
-    os.replace(temporary, path)
 
 
 def _f(value: float, unit: str = "%") -> str:

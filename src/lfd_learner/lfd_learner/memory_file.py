@@ -21,14 +21,13 @@ from __future__ import annotations
 
 import io
 import json
-import os
-import tempfile
 import zipfile
 import zlib
 from pathlib import Path
 
 import numpy as np
 
+from lfd_learner.atomic_file import write_atomically
 from lfd_learner.memory import ACTION_NAMES, Memory
 from lfd_learner.observations import OBSERVATION_NAMES
 
@@ -68,22 +67,7 @@ def save_memory(memory: Memory, path: Path) -> None:
     """Write the memory to path atomically (temporary file, fsync, rename)."""
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
-    data = memory_bytes(memory)
-    fd, temporary = tempfile.mkstemp(prefix=f".{path.name}.", dir=path.parent)
-    try:
-        with os.fdopen(fd, "wb") as file:
-            file.write(data)
-            file.flush()
-            os.fsync(file.fileno())
-        os.replace(temporary, path)
-    except BaseException:
-        Path(temporary).unlink(missing_ok=True)
-        raise
-    directory = os.open(path.parent, os.O_RDONLY)
-    try:
-        os.fsync(directory)
-    finally:
-        os.close(directory)
+    write_atomically(path, memory_bytes(memory))
 
 
 def load_memory(path: Path) -> Memory:
