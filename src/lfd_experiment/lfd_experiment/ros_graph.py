@@ -23,6 +23,7 @@ from lfd_learner.learner_node import STATUS_QOS
 from lfd_sim.world import InitialCondition
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
+from rclpy.signals import SignalHandlerOptions
 
 from lfd_experiment.graph import (
     ENDPOINTS,
@@ -56,7 +57,9 @@ class RosGraph:
                                         node_name="recorder")))
         for process in self._processes:
             process.start()
-        rclpy.init()
+        # Ctrl-C is the run's to handle (a KeyboardInterrupt between episodes, then close()):
+        # rclpy's own handler would shut the context down under the waiting run instead.
+        rclpy.init(signal_handler_options=SignalHandlerOptions.NO)
         self.node = Node("experiment")
         self._ended: dict[int, EpisodeEvent] = {}
         self._memory: MemoryStatus | None = None
