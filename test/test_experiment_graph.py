@@ -74,14 +74,21 @@ def test_the_report_is_recomputed_from_the_bag(runs: tuple[Path, Path]) -> None:
 
 
 def test_ctrl_c_stops_the_run_cleanly_and_keeps_what_was_done(tmp_path: Path) -> None:
+    """Started as a shell starts a background job, with SIGINT ignored: SIGINT still stops it."""
     process = subprocess.Popen(experiment("run", "--runs", str(tmp_path), "--mode", "ros", "--name", "cut"),
-                               cwd=REPO, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+                               cwd=REPO, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
+                               preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_IGN))
     log = tmp_path / "cut" / "episodes.jsonl"
-    deadline = time.monotonic() + 120
-    while time.monotonic() < deadline and (not log.exists() or len(log.read_text().splitlines()) < 10):
-        time.sleep(0.2)
-    process.send_signal(signal.SIGINT)
-    output, _ = process.communicate(timeout=60)
+    try:
+        deadline = time.monotonic() + 120
+        while time.monotonic() < deadline and (not log.exists() or len(log.read_text().splitlines()) < 10):
+            time.sleep(0.2)
+        process.send_signal(signal.SIGINT)
+        output, _ = process.communicate(timeout=60)
+        leftover = subprocess.run(["pgrep", "-f", str(tmp_path)], capture_output=True, text=True).stdout
+    finally:  # whatever failed, no node of this run goes on to disturb the other tests
+        process.kill()
+        subprocess.run(["pkill", "-KILL", "-f", str(tmp_path)])
     assert process.returncode == 1, output  # no report, but a clean end
     assert "interrupted" in output
     done = read_episode_log(log)
@@ -89,7 +96,5 @@ def test_ctrl_c_stops_the_run_cleanly_and_keeps_what_was_done(tmp_path: Path) ->
     assert "incomplete" in (tmp_path / "cut" / "report.md").read_text()
     bag = read_messages(tmp_path / "cut" / "bag", topics=["/lfd/episode"])
     assert len([m for m in bag if m.message.event == 1]) >= len(done)
-    # every node the run started has stopped
-    leftover = subprocess.run(["pgrep", "-f", str(tmp_path)], capture_output=True, text=True)
-    assert leftover.stdout == "", leftover.stdout
+    assert leftover == "", f"nodes of the run still running: {leftover}"
     assert os.path.exists(tmp_path / "cut" / "memory.npz")

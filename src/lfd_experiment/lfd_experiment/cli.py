@@ -18,6 +18,7 @@ from __future__ import annotations
 import argparse
 import json
 import math
+import signal
 import statistics
 import sys
 import time
@@ -167,11 +168,11 @@ def command_sweep(args: argparse.Namespace) -> int:
         seed_directory = directory / f"seed-{seed}"
         seed_directory.mkdir()
         results = run_once(run_args, seed_directory, None)
+        if results is None:
+            print(f"{seed_directory}: the run did not finish; no sweep figures", file=sys.stderr)
+            return 1
         per_seed[seed] = results
         print(f"seed {seed}: done", file=sys.stderr)
-    if any(r is None for r in per_seed.values()):
-        print(f"{directory}: a seed's run did not finish; no sweep figures", file=sys.stderr)
-        return 1
     figures = {}
     columns = {"success": ("initial", "final", "teacher"), "improvement": ("over_self", "over_teacher"),
                "length": ("initial", "final", "teacher"), "length_reduction": ("over_self", "over_teacher")}
@@ -212,6 +213,9 @@ def command_report(args: argparse.Namespace) -> int:
 
 
 def main(argv: Sequence[str] | None = None) -> int:
+    # A shell starts background jobs with SIGINT ignored, and Python leaves it so: Ctrl-C, or
+    # `kill -INT`, must stop a run wherever it was started.
+    signal.signal(signal.SIGINT, signal.default_int_handler)
     common = argparse.ArgumentParser(add_help=False)
     common.add_argument("--runs", type=Path, default=Path("runs"), help="where runs are kept")
     common.add_argument("--parameters", type=Path, default=Path("config/lfd.yaml"))
