@@ -424,6 +424,39 @@ def test_stale_inputs_stop_the_robot_within_two_control_periods(
     assert late_ns <= 2 * DT_NS + slack_ns, f"first zero command {late_ns / 1e6:.0f} ms after going stale"
 
 
+def test_next_to_a_real_base_it_drives_on_the_newest_unsynchronised_inputs(
+        world: World, node_processes: list, tmp_path: Path) -> None:
+    """README's real-base setup: input_sync latest, follow_episodes false, the wall clock; the
+    base driver's odometry and an on-board tracker's ball pose (in base_link) come at the control
+    rate with stamps of their own, which exact pairing would never match. The learner steps on
+    the newest of each, once per odometry, and its observation is that ball's, seen from the
+    robot."""
+    start_learner(node_processes, tmp_path, saved_memory(tmp_path), use_sim_time=False,
+                  follow_episodes=False, input_sync="latest")
+    world.wait_for_learner(sim_time=False)
+    balls = []
+    next_time = time.monotonic()
+    for state in states(40):
+        now = world.node.get_clock().now().nanoseconds
+        odometry, _ = messages(now, state)
+        world.odom.publish(odometry)
+        ball_x, ball_y = 2.0 + 0.01 * len(balls), -0.5 + 0.02 * len(balls)  # relative to the robot
+        _, ball = messages(now + 13_000_000, State(state.robot, ball_x, ball_y, "base_link"))
+        world.ball.publish(ball)
+        balls.append((math.atan2(ball_y, ball_x), math.hypot(ball_x, ball_y)))
+        next_time += DT
+        time.sleep(max(0.0, next_time - time.monotonic()))
+    assert wait_for(lambda: len(world.decisions) >= 30, TIMEOUT), f"{len(world.decisions)} steps of 40"
+    decisions = list(world.decisions)
+    assert len(decisions) <= 40  # at most one step per odometry
+    assert {d.episode_id for d in decisions} == {0}  # outside any episode
+    for decision in decisions:
+        phi, d = decision.observation[0], decision.observation[3]
+        assert any(math.isclose(phi, p, abs_tol=1e-9) and math.isclose(d, q, abs_tol=1e-9)
+                   for p, q in balls), f"observation {list(decision.observation)} of no ball sent"
+    assert any(command != STOP for command in (command_from_twist(d.command) for d in decisions))
+
+
 def test_disabled_the_learner_sends_zero_commands(world: World, node_processes: list,
                                                   tmp_path: Path) -> None:
     memory = synthetic_memory()
