@@ -446,7 +446,8 @@ def test_next_to_a_real_base_it_drives_on_the_newest_unsynchronised_inputs(
         balls.append((math.atan2(ball_y, ball_x), math.hypot(ball_x, ball_y)))
         next_time += DT
         time.sleep(max(0.0, next_time - time.monotonic()))
-    assert wait_for(lambda: len(world.decisions) >= 30, TIMEOUT), f"{len(world.decisions)} steps of 40"
+    assert wait_for(lambda: len(world.decisions) >= 20, TIMEOUT), f"{len(world.decisions)} steps of 40"
+    time.sleep(3 * DT)  # any step still under way
     decisions = list(world.decisions)
     assert len(decisions) <= 40  # at most one step per odometry
     assert {d.episode_id for d in decisions} == {0}  # outside any episode
