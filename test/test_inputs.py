@@ -46,7 +46,7 @@ def ball(stamp_ns: int, x: float = 3.0, y: float = 4.0, frame_id: str = "odom") 
 
 
 def test_a_ball_in_the_odometry_frame_is_taken_as_it_is() -> None:
-    assert pair(odometry(5), ball(5)) == Inputs(5, ROBOT, 3.0, 4.0)
+    assert pair(odometry(5), ball(5)) == Inputs(5, ROBOT, 3.0, 4.0, 5)
 
 
 def test_a_ball_in_the_robot_frame_is_moved_into_the_odometry_frame() -> None:
@@ -68,7 +68,7 @@ def test_exact_pairs_the_same_stamp_whichever_arrives_first(ball_first: bool) ->
     if ball_first:
         adds.reverse()
     assert adds[0]() is None
-    assert adds[1]() == Inputs(40, ROBOT, 3.0, 4.0)
+    assert adds[1]() == Inputs(40, ROBOT, 3.0, 4.0, 40)
     assert sync.latest() is None  # exact mode only hands out steps as they complete
 
 
@@ -76,7 +76,7 @@ def test_exact_waits_for_the_matching_stamp() -> None:
     sync = InputSync(exact=True)
     assert sync.add_odometry(odometry(40)) is None
     assert sync.add_odometry(odometry(80)) is None
-    assert sync.add_ball(ball(80)) == Inputs(80, ROBOT, 3.0, 4.0)
+    assert sync.add_ball(ball(80)) == Inputs(80, ROBOT, 3.0, 4.0, 80)
     # 40 is older than the step just handed out: its ball, arriving late, makes no step.
     assert sync.add_ball(ball(40)) is None
 
@@ -95,7 +95,7 @@ def test_exact_keeps_a_bounded_number_of_unpaired_inputs() -> None:
         assert sync.add_odometry(odometry(stamp)) is None
     # The oldest unpaired odometry was dropped, the newest are still waiting for their ball.
     assert sync.add_ball(ball(1)) is None
-    assert sync.add_ball(ball(200)) == Inputs(200, ROBOT, 3.0, 4.0)
+    assert sync.add_ball(ball(200)) == Inputs(200, ROBOT, 3.0, 4.0, 200)
 
 
 def test_exact_refuses_a_ball_in_another_frame_when_its_step_completes() -> None:
@@ -114,12 +114,12 @@ def test_latest_pairs_the_newest_of_each() -> None:
     assert sync.add_odometry(odometry(40)) is None
     assert sync.latest() is None  # no ball yet
     assert sync.add_ball(ball(30, 1.0, 1.0)) is None
-    assert sync.latest() == Inputs(40, ROBOT, 1.0, 1.0)
+    assert sync.latest() == Inputs(40, ROBOT, 1.0, 1.0, 30)
     other = Pose2D(0.0, 0.0, 0.0)
     sync.add_odometry(odometry(80, other))
     sync.add_odometry(odometry(60))  # older than the newest: ignored
     sync.add_ball(ball(70, 2.0, 2.0))
-    assert sync.latest() == Inputs(80, other, 2.0, 2.0)
+    assert sync.latest() == Inputs(80, other, 2.0, 2.0, 70)
 
 
 def test_latest_takes_one_step_per_odometry() -> None:
@@ -131,7 +131,7 @@ def test_latest_takes_one_step_per_odometry() -> None:
     sync.add_ball(ball(80, 1.0, 1.0))
     assert sync.latest() is None  # a new ball alone does not make a new robot state
     sync.add_odometry(odometry(120))
-    assert sync.latest() == Inputs(120, ROBOT, 1.0, 1.0)
+    assert sync.latest() == Inputs(120, ROBOT, 1.0, 1.0, 80)
 
 
 def test_latest_refuses_a_ball_in_another_frame() -> None:
@@ -143,21 +143,20 @@ def test_latest_refuses_a_ball_in_another_frame() -> None:
     assert sync.latest() is None  # no retry on the same odometry
     sync.add_odometry(odometry(80))
     sync.add_ball(ball(80))
-    assert sync.latest() == Inputs(80, ROBOT, 3.0, 4.0)
+    assert sync.latest() == Inputs(80, ROBOT, 3.0, 4.0, 80)
 
 
-@pytest.mark.parametrize("exact", [True, False])
-def test_freshness_is_the_older_of_the_newest_odometry_and_ball(exact: bool) -> None:
-    sync = InputSync(exact=exact)
-    assert sync.oldest_input_ns() is None
+def test_a_steps_freshness_is_the_older_of_its_odometry_and_ball() -> None:
+    sync = InputSync(exact=False)
     sync.add_odometry(odometry(100))
-    assert sync.oldest_input_ns() is None
     sync.add_ball(ball(40))
-    assert sync.oldest_input_ns() == 40
+    assert sync.latest().oldest_ns == 40  # the ball is the older
     sync.add_ball(ball(160))
-    assert sync.oldest_input_ns() == 100
-    sync.add_odometry(odometry(20))  # late and old: freshness does not go back
-    assert sync.oldest_input_ns() == 100
+    sync.add_odometry(odometry(120))
+    assert sync.latest().oldest_ns == 120  # the odometry is
+    exact = InputSync(exact=True)
+    exact.add_odometry(odometry(100))
+    assert exact.add_ball(ball(100)).oldest_ns == 100
 
 
 def odometry_message(rng: np.random.Generator, frame_id: str, child_frame_id: str) -> OdometryMsg:

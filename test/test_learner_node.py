@@ -424,6 +424,35 @@ def test_stale_inputs_stop_the_robot_within_two_control_periods(
     assert late_ns <= 2 * DT_NS + slack_ns, f"first zero command {late_ns / 1e6:.0f} ms after going stale"
 
 
+def test_inputs_that_keep_coming_but_never_pair_stop_the_robot(
+        world: World, node_processes: list, tmp_path: Path) -> None:
+    """Exact pairing on the wall clock: 20 paired steps, then odometry and ball poses that keep
+    coming at the control rate but with stamps 13 ms apart (a tracker on another clock). Fresh
+    messages that make no step must not keep the last command in force."""
+    start_learner(node_processes, tmp_path, saved_memory(tmp_path), use_sim_time=False,
+                  follow_episodes=False)
+    world.wait_for_learner(sim_time=False)
+    paired = []
+    next_time = time.monotonic()
+    for i, state in enumerate(states(40)):
+        now = world.node.get_clock().now().nanoseconds
+        odometry, ball = messages(now, state)
+        if i >= 20:
+            ball.header.stamp = to_time(now + 13_000_000)
+        else:
+            paired.append(now)
+        world.odom.publish(odometry)
+        world.ball.publish(ball)
+        next_time += DT
+        time.sleep(max(0.0, next_time - time.monotonic()))
+    last = paired[-1]
+    assert wait_for(lambda: world.commands_at(last), TIMEOUT), "the last paired step got no command"
+    stops = [(stamp, command) for stamp, command in list(world.commands) if stamp > last]
+    assert stops, "no zero commands while the inputs made no step"
+    assert all(command == STOP for _, command in stops)
+    assert stops[0][0] - last <= 4 * DT_NS + 300_000_000, "stopped too late"
+
+
 def test_next_to_a_real_base_it_drives_on_the_newest_unsynchronised_inputs(
         world: World, node_processes: list, tmp_path: Path) -> None:
     """README's real-base setup: input_sync latest, follow_episodes false, the wall clock; the

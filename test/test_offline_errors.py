@@ -78,6 +78,24 @@ def test_a_bag_with_no_demonstration(tmp_path: Path, capsys: pytest.CaptureFixtu
     assert "no demonstration" in error and "train" in error
 
 
+def test_gap_is_an_option_of_the_commands_that_split_runs_only(
+        tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    """A rebuild reads bags with lfd/episode only, which are never split into runs."""
+    with pytest.raises(SystemExit) as exit_:
+        main(["rebuild", str(tmp_path / "bag"), "-o", str(tmp_path / "m.npz"), "--gap", "0.5"])
+    assert exit_.value.code == 2
+    assert "unrecognized arguments: --gap 0.5" in capsys.readouterr().err
+    for command in ("memory", "evaluate"):
+        assert "--gap SECONDS" in subcommand_help(command, capsys)
+    assert "--gap" not in subcommand_help("rebuild", capsys)
+
+
+def subcommand_help(command: str, capsys: pytest.CaptureFixture[str]) -> str:
+    with pytest.raises(SystemExit):
+        main([command, "--help"])
+    return capsys.readouterr().out
+
+
 def test_a_corrupt_bag(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
     with TestBag(tmp_path / "bag") as bag:
         train_episode(bag, 1, 10**9, steps=40)

@@ -315,3 +315,24 @@ def test_the_evaluation_summary_gives_the_mean_differences(
     assert lines[2].startswith("episode 3 (critique): 30 steps, mean |v - v_recorded| 0.000000 m/s, "
                                "mean |omega - omega_recorded| 0.000000 rad/s, identical at 30")
     assert lines[-1].startswith("all 4: 135 steps")
+
+
+def test_segments_of_different_bags_are_summarized_apart_though_their_ids_collide(
+        tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    """Episode 1 of two sessions, and run 1 of two teleops: a summary line for each bag's."""
+    for name, seed in (("a", 21), ("b", 22)):
+        with TestBag(tmp_path / name) as bag:
+            write_episode(bag, 1, "train", 1_000_000_000, states(11, seed), commands(11, seed))
+    write_teleop(tmp_path / "teleop_a", [range(0, 20)])
+    write_teleop(tmp_path / "teleop_b", [range(0, 15)])
+    bags = [tmp_path / name for name in ("a", "b", "teleop_a", "teleop_b")]
+    assert offline("memory", bags[0], "-o", tmp_path / "m.npz") == 0
+    capsys.readouterr()
+    assert offline("evaluate", *bags, "--memory", tmp_path / "m.npz", "-o", tmp_path / "e.csv") == 0
+    lines = capsys.readouterr().out.splitlines()
+    assert [line.split(": ")[:2] for line in lines[:-1]] == [
+        [str(bags[0]), "episode 1 (train)"], [str(bags[1]), "episode 1 (train)"],
+        [str(bags[2]), "run 1"], [str(bags[3]), "run 1"]]
+    assert [line.split(": ")[2].split(",")[0] for line in lines[:-1]] == [
+        "10 steps", "10 steps", "19 steps", "14 steps"]  # a teleop's first tick has no ball pose
+    assert lines[-1].startswith("all 4: 53 steps")

@@ -29,8 +29,8 @@ from lfd_learner.command import STOP, Command
 from lfd_learner.controller_node import COMMAND_QOS, EPISODE_QOS, INPUT_QOS
 from lfd_learner.messages import odometry_from_msg, to_ns, to_time, twist_from_command
 from lfd_sim.initial_conditions import load
+from lfd_sim.messages import initial_condition_msg
 from lfd_sim.parameter_file import node_parameters
-from lfd_sim.sim_node import initial_condition_msg
 from lfd_sim.world import InitialCondition, Outcome, World, WorldConfig, WorldState, measured_inputs
 from nav_msgs.msg import Odometry
 from rclpy.node import Node
@@ -42,7 +42,8 @@ from lfd_msgs.srv import Reset
 REPO = Path(__file__).resolve().parents[1]
 CONFIG_FILE = REPO / "config" / "lfd.yaml"
 SETS_FILE = REPO / "config" / "initial_conditions.csv"
-WORLD = WorldConfig.from_parameters(node_parameters(CONFIG_FILE, "simulator"))
+SIMULATOR_PARAMETERS = node_parameters(CONFIG_FILE, "simulator")
+WORLD = WorldConfig.from_parameters(SIMULATOR_PARAMETERS)
 SETS = load(SETS_FILE)
 DT_NS = round(WORLD.dt * 1e9)
 TIMEOUT = 60.0  # s: generous, for a machine shared with other test sessions
@@ -434,6 +435,41 @@ def test_realtime_publishes_at_the_control_rate_in_rep_105_frames(realtime: Simu
     last = window[-1]
     assert last.twist.twist.linear.x == pytest.approx(0.5)
     assert last.pose.pose.position.x > 0.2 and last.pose.pose.position.y == 0.0
+
+
+def test_realtime_stops_the_robot_when_commands_stop(realtime: Simulator) -> None:
+    """The watchdog of a base driver: after 1 s of 0.5 m/s commands at the control rate the
+    commands stop; the robot keeps the last command for cmd_timeout (the simulator times it from
+    the command's arrival, after it was sent), then decelerates at v_dot_max to rest. Stamps and
+    the test's time.time_ns() are both the machine's system clock. The slack, for a loaded
+    machine, covers the last command's delivery and the tick period."""
+    cmd_timeout_ns = round(SIMULATOR_PARAMETERS["cmd_timeout"] * 1e9)
+    braking_ns = round(0.5 / WORLD.limits.v_dot_max * 1e9)
+    slack_ns = 1_000_000_000
+    response = realtime.reset("test", initial=QUIET)
+    assert response.success, response.message
+    begin = time.monotonic()
+    while True:
+        last_sent_ns = time.time_ns()
+        realtime.send(Command(0.5, 0.0), 0)
+        if time.monotonic() >= begin + 1.0:
+            break
+        time.sleep(WORLD.dt)
+
+    def after_last_command() -> list[tuple[int, float]]:
+        with realtime.lock:
+            return sorted((stamp, msg.twist.twist.linear.x) for stamp, msg in realtime.odometry.items()
+                          if stamp > last_sent_ns)
+
+    stop_ns = wait_for(lambda: next((stamp for stamp, v in after_last_command() if v == 0.0), None), TIMEOUT)
+    assert stop_ns is not None, "the robot never stopped after the commands stopped"
+    end = realtime.event(response.episode_id, EpisodeEvent.END)
+    assert end is None or to_ns(end.end_stamp) >= stop_ns, "the episode ended before the robot stopped"
+    moving = [v for stamp, v in after_last_command() if stamp <= last_sent_ns + cmd_timeout_ns]
+    assert moving, "no state within cmd_timeout of the last command"
+    assert moving == pytest.approx([0.5] * len(moving))
+    assert stop_ns - last_sent_ns <= cmd_timeout_ns + braking_ns + slack_ns, \
+        f"stopped {(stop_ns - last_sent_ns) / 1e9:.3f} s after the last command"
 
 
 def test_realtime_commands_between_episodes_are_ignored(realtime: Simulator) -> None:

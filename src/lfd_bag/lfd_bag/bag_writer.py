@@ -33,6 +33,7 @@ from types import TracebackType
 from typing import Any, Self
 
 import yaml
+from lfd_learner.atomic_file import write_atomically
 from mcap.data_stream import RecordBuilder
 from mcap.records import DataEnd, Footer
 from mcap.writer import CompressionType, Writer
@@ -288,7 +289,7 @@ class BagWriter:
         self._writer.finish()
         self._file.close()
         self._closed = True
-        self._write_metadata()
+        self._write_metadata(durable=True)
 
     def _check_open(self) -> None:
         if self._closed:
@@ -334,8 +335,13 @@ class BagWriter:
             "ros_distro": ROS_DISTRO,
         }
 
-    def _write_metadata(self) -> None:
+    def _write_metadata(self, durable: bool = False) -> None:
+        """Replace metadata.yaml atomically; durable: flushed to disk too, as close() needs."""
         text = _dump({"rosbag2_bagfile_information": self._metadata()})
+        if durable:
+            write_atomically(self.path / "metadata.yaml", text)
+            return
+        # No fsync: flushes run on the recorder's only thread, which an fsync would stall.
         temporary = self.path / ".metadata.yaml.tmp"
         temporary.write_text(text, encoding="utf-8")
         os.replace(temporary, self.path / "metadata.yaml")

@@ -103,7 +103,7 @@ class Settings:
         if lookup not in LOOKUPS:
             raise OfflineError(f"unknown lookup {lookup!r}; known: {', '.join(LOOKUPS)}")
         try:
-            limits = Limits(*(float(parameters[name]) for name in _PARAMETERS[1:5]))
+            limits = Limits.from_parameters(parameters)
             rate = float(parameters["control_rate"])
             if not (math.isfinite(rate) and rate > 0.0):
                 raise ValueError(f"control_rate must be finite and > 0, got {rate!r}")
@@ -176,18 +176,26 @@ class Bag:
 
     recording: Recording
     segments: list[Segment]
-    has_episodes: bool
 
     @classmethod
-    def read(cls, path: Path, settings: Settings, *, remap: dict[str, str], sync: Sync,
-             gap: float | None, first_run_id: int, needs: Sequence[str], why: str) -> Bag:
-        """Raises OfflineError: the bag cannot be read or lacks a topic of needs."""
+    def read(cls, path: Path, settings: Settings, *, remap: dict[str, str] | None, sync: Sync,
+             needs: Sequence[str], why: str, warn: Warn, gap: float | None = None,
+             first_run_id: int = 1) -> Bag:
+        """The bag at path; warns of the steps left out for want of a usable ball frame.
+
+        Raises:
+            OfflineError: the bag cannot be read or lacks a topic of needs.
+        """
+        remap = remap or {}
         recording = read_recording(path, remap)
         recording.require(needs, remap, why)
         steps = recording.steps(sync, settings.dt)
+        if recording.frame_errors:
+            warn(f"{recording.path}: {recording.frame_errors} steps without a usable ball frame "
+                 "(neither the odometry's nor the robot's) were left out")
         if recording.has("lfd/episode", remap):
-            return cls(recording, [episode_segment(e, steps) for e in recording.episodes], True)
-        return cls(recording, run_segments(steps, gap, settings.dt_ns, first_run_id), False)
+            return cls(recording, [episode_segment(e, steps) for e in recording.episodes])
+        return cls(recording, run_segments(steps, gap, settings.dt_ns, first_run_id))
 
 
 def _next_trajectory_id(memory: Memory) -> int:
@@ -256,10 +264,9 @@ def build_memory(bags: Sequence[Path], settings: Settings, *, start: Memory | No
     learner = settings.learner(start)
     demonstrations = []
     for path in bags:
-        bag = Bag.read(path, settings, remap=remap or {}, sync=sync, gap=gap,
-                       first_run_id=_next_trajectory_id(learner.memory),
-                       needs=(*INPUTS, "cmd_vel"), why="a demonstration")
-        _warn_frames(bag, warn)
+        bag = Bag.read(path, settings, remap=remap, sync=sync, needs=(*INPUTS, "cmd_vel"),
+                       why="a demonstration", warn=warn, gap=gap,
+                       first_run_id=_next_trajectory_id(learner.memory))
         for segment in bag.segments:
             if added := add_demonstration(learner, settings, segment, bag.recording.commands, warn):
                 demonstrations.append(added)
@@ -284,10 +291,9 @@ def rebuild_memory(bags: Sequence[Path], settings: Settings, *, start: Memory | 
     critiques = 0
     last_status = None  # (bag, status)
     for path in bags:
-        bag = Bag.read(path, settings, remap=remap or {}, sync=sync, gap=None,
-                       first_run_id=0, needs=(*INPUTS, "cmd_vel", "lfd/episode"),
-                       why="rebuilding the learner's memory")
-        _warn_frames(bag, warn)
+        bag = Bag.read(path, settings, remap=remap, sync=sync,
+                       needs=(*INPUTS, "cmd_vel", "lfd/episode"),
+                       why="rebuilding the learner's memory", warn=warn)
         segments = iter(bag.segments)  # one per episode, in the order of recording.episodes
         ended: dict[int, Segment] = {}
         in_bag = 0
@@ -341,12 +347,6 @@ def _apply_critique(learner: Learner, critique: RecordedCritique, number: int,
     learner.use(memory)
 
 
-def _warn_frames(bag: Bag, warn: Warn) -> None:
-    if bag.recording.frame_errors:
-        warn(f"{bag.recording.path}: {bag.recording.frame_errors} steps without a usable ball "
-             "frame (neither the odometry's nor the robot's) were left out")
-
-
 # Evaluation -------------------------------------------------------------------------------
 
 
@@ -354,6 +354,8 @@ def _warn_frames(bag: Bag, warn: Warn) -> None:
 class EvaluatedStep:
     """One recorded step next to what the policy would have chosen there."""
 
+    bag: Path  # as given to evaluate
+    segment: str  # its Segment.name; the same name in two bags is two segments
     episode_id: int
     phase: str
     step: int
@@ -381,8 +383,8 @@ def held_commands(steps: Sequence[Inputs], commands: Sequence[RecordedCommand]) 
     return result
 
 
-def evaluate_segment(policy: NearestNeighbourPolicy, settings: Settings, segment: Segment,
-                     commands: Sequence[RecordedCommand]) -> list[EvaluatedStep]:
+def evaluate_segment(policy: NearestNeighbourPolicy, settings: Settings, bag: Path,
+                     segment: Segment, commands: Sequence[RecordedCommand]) -> list[EvaluatedStep]:
     controller = Controller(policy, settings.limits, settings.dt)  # reset, as at a START
     steps = segment.acted()
     recorded = held_commands(steps, segment.commands(commands))
@@ -396,9 +398,9 @@ def evaluate_segment(policy: NearestNeighbourPolicy, settings: Settings, segment
             continue
         action = policy.act(observation, previous)
         chosen = limit_command(action.command, previous, settings.limits, settings.dt)
-        evaluated.append(EvaluatedStep(segment.episode_id, segment.phase, len(evaluated),
-                                       inputs.stamp_ns, command, chosen, action.datapoints,
-                                       action.distances))
+        evaluated.append(EvaluatedStep(bag, segment.name, segment.episode_id, segment.phase,
+                                       len(evaluated), inputs.stamp_ns, command, chosen,
+                                       action.datapoints, action.distances))
         previous = command
     return evaluated
 
@@ -418,12 +420,12 @@ def evaluate(bags: Sequence[Path], memory: Memory, settings: Settings, *,
     policy = NearestNeighbourPolicy(memory)
     evaluated: list[EvaluatedStep] = []
     for path in bags:
-        bag = Bag.read(path, settings, remap=remap or {}, sync=sync, gap=gap, first_run_id=1,
-                       needs=(*INPUTS, "cmd_vel"), why="an evaluation")
-        _warn_frames(bag, warn)
+        bag = Bag.read(path, settings, remap=remap, sync=sync, needs=(*INPUTS, "cmd_vel"),
+                       why="an evaluation", warn=warn, gap=gap)
         for segment in bag.segments:
-            if not (phases and bag.has_episodes) or segment.phase in phases:
-                evaluated += evaluate_segment(policy, settings, segment, bag.recording.commands)
+            if not (phases and segment.phase) or segment.phase in phases:  # every run
+                evaluated += evaluate_segment(policy, settings, path, segment,
+                                              bag.recording.commands)
     if not evaluated:
         which = f" of the phases {', '.join(phases)}" if phases else ""
         raise OfflineError(f"no step to evaluate in {', '.join(map(str, bags))}: no episode{which} "

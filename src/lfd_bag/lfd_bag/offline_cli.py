@@ -55,10 +55,6 @@ def _parser() -> argparse.ArgumentParser:
                              "latest (newest of each at every control period of log time), "
                              "auto (exact if most odometry has a ball pose of equal stamp; "
                              "default)")
-    common.add_argument("--gap", type=float, metavar="SECONDS",
-                        help="for bags without lfd/episode: split the steps into runs wherever "
-                             "their stamps are more than this apart (default: the whole bag is "
-                             "one run)")
 
     parser = argparse.ArgumentParser(prog="offline", description=_DESCRIPTION,
                                      formatter_class=argparse.RawDescriptionHelpFormatter)
@@ -96,6 +92,11 @@ def _parser() -> argparse.ArgumentParser:
                             help=f"the CSV to write, columns {', '.join(CSV_COLUMNS)}")
     evaluation.add_argument("--phases", nargs="+", default=[], metavar="PHASE",
                             help="evaluate only episodes of these phases (default: all)")
+    for command in (memory, evaluation):  # a rebuild reads only bags with lfd/episode
+        command.add_argument("--gap", type=float, metavar="SECONDS",
+                             help="for bags without lfd/episode: split the steps into runs "
+                                  "wherever their stamps are more than this apart (default: the "
+                                  "whole bag is one run)")
     return parser
 
 
@@ -146,13 +147,15 @@ def write_csv(steps: Sequence[EvaluatedStep], path: Path) -> None:
 
 
 def summary(steps: Sequence[EvaluatedStep]) -> list[str]:
-    """Per episode (or run) and overall: the mean absolute difference between the policy's
-    and the recorded commands, and at how many steps they are identical."""
-    segments: dict[tuple[int, str], list[EvaluatedStep]] = {}
+    """Per episode (or run) of each bag and overall: the mean absolute difference between the
+    policy's and the recorded commands, and at how many steps they are identical. With more
+    than one bag, each line names its bag too."""
+    segments: dict[tuple[Path, str], list[EvaluatedStep]] = {}
     for step in steps:
-        segments.setdefault((step.episode_id, step.phase), []).append(step)
-    lines = [_summary_line(f"episode {i} ({phase})" if phase else f"run {i}", of)
-             for (i, phase), of in segments.items()]
+        segments.setdefault((step.bag, step.segment), []).append(step)
+    several_bags = len({bag for bag, _ in segments}) > 1
+    lines = [_summary_line(f"{bag}: {name}" if several_bags else name, of)
+             for (bag, name), of in segments.items()]
     lines.append(_summary_line(f"all {len(segments)}", steps))
     return lines
 

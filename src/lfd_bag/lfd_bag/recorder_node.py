@@ -150,15 +150,16 @@ class Recorder(Node):
 
     def _subscribe(self, topic: str, type_name: str, publishers: list[TopicEndpointInfo]) -> None:
         msg_type = message_type(type_name)
+        installed_hash = type_hash(type_name)
         hashes = {str(p.topic_type_hash) for p in publishers} - {"INVALID"}
-        publisher_hash = hashes.pop() if len(hashes) == 1 else None
-        if publisher_hash not in (None, type_hash(type_name)):
+        topic_hash = hashes.pop() if len(hashes) == 1 else installed_hash
+        if topic_hash != installed_hash:
             self.get_logger().warning(
-                f"{topic}: the publishers' {type_name} ({publisher_hash}) differs from the "
+                f"{topic}: the publishers' {type_name} ({topic_hash}) differs from the "
                 "installed one, whose definition the bag stores"
             )
         self._writer.add_topic(
-            topic, type_name, [bag_profile(p.qos_profile) for p in publishers], publisher_hash
+            topic, type_name, [bag_profile(p.qos_profile) for p in publishers], topic_hash
         )
         callback = _TopicRecorder(self._now_ns, self._writer, topic, msg_type, self._depth)
         qos = subscription_qos(publishers, self._depth)

@@ -24,7 +24,9 @@ Rules (each reports the motion step it starts at, its onset):
             them within bounds_horizon s at its speed, and the ball is farther than the bounds
             ahead: flags chunk_steps from the onset
     failure an episode that failed with none of the above: flags the chunk_steps up to the point
-            of no return, the last state from which the ball was still within reach (below)
+            of no return, the last state from which the ball was still within reach (below);
+            when that point comes before chunk_steps, the first chunk_steps (past the point, all
+            of a shorter episode)
 
 Verdict:
     satisfied  the robot intercepted the ball and no rule found anything (success and efficient)

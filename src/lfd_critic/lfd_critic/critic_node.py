@@ -42,20 +42,14 @@ from pathlib import Path
 from geometry_msgs.msg import PoseStamped
 from lfd_learner.controller_node import EPISODE_QOS, spin
 from lfd_learner.messages import (
-    ball_from_cdr,
-    ball_from_msg,
-    decision_from_cdr,
-    odometry_from_cdr,
-    odometry_from_msg,
-    step_from_decision,
     to_time,
 )
+from lfd_learner.serialized import ball_from_data, decision_from_data, odometry_from_data
 from nav_msgs.msg import Odometry
 from rcl_interfaces.msg import ParameterDescriptor, ParameterType
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
-from rclpy.serialization import deserialize_message
 
 from lfd_critic.critique_log import CritiqueEntry, CritiqueLog
 from lfd_critic.episode import DECISION_PHASES, EpisodeError, EpisodeStore
@@ -135,7 +129,6 @@ class CriticNode(Node):
 
         self.store = EpisodeStore(max_episodes, phases)
         self.log = CritiqueLog(log_path.expanduser())
-        self.frame_id = "odom"  # of the odometry, for the paths; updated as odometry arrives
         inputs = QoSProfile(depth=depth, reliability=ReliabilityPolicy.RELIABLE)
         self.create_subscription(EpisodeEvent, "lfd/episode", self._on_episode, EPISODE_QOS)
         # Raw: the per-step messages are read from their bytes (lfd_learner.messages), several
@@ -164,19 +157,13 @@ class CriticNode(Node):
             self.store.end(info)
 
     def _on_odometry(self, data: bytes) -> None:
-        odometry = odometry_from_cdr(data) or odometry_from_msg(deserialize_message(data, Odometry))
-        self.frame_id = odometry.frame_id
-        self.store.add_odometry(odometry)
+        self.store.add_odometry(odometry_from_data(data))
 
     def _on_ball(self, data: bytes) -> None:
-        self.store.add_ball(ball_from_cdr(data) or ball_from_msg(deserialize_message(data, PoseStamped)))
+        self.store.add_ball(ball_from_data(data))
 
     def _on_decision(self, data: bytes) -> None:
-        decision = decision_from_cdr(data)
-        if decision is None:
-            msg = deserialize_message(data, Decision)
-            decision = msg.episode_id, step_from_decision(msg), msg.memory_revision
-        self.store.add_decision(*decision)
+        self.store.add_decision(*decision_from_data(data))
 
     # Services -----------------------------------------------------------------------------
 
@@ -195,7 +182,7 @@ class CriticNode(Node):
             return response
         store = self.store
         fill_get_episode(response, store.info(episode_id), record, store.memory_revisions(episode_id),
-                         store.labels(episode_id), self.frame_id)
+                         store.labels(episode_id), store.frame_id(episode_id))
         response.success, response.message = True, f"episode {episode_id}"
         return response
 

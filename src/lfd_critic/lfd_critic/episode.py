@@ -262,6 +262,17 @@ class EpisodeStore:
             decisions=tuple(step for step, _ in episode.decision_steps()),
         )
 
+    def frame_id(self, episode_id: int) -> str:
+        """The frame of an episode's odometry (of its first state): that of its record's poses.
+
+        Raises:
+            EpisodeError: unknown, or no odometry of it received yet.
+        """
+        odometry = self._episode(episode_id).odometry
+        if not odometry:
+            raise EpisodeError(f"episode {episode_id}: no odometry received yet")
+        return odometry[min(odometry)].frame_id
+
     def memory_revisions(self, episode_id: int) -> tuple[int, ...]:
         """The memory revision each of the record's decisions was taken with."""
         return tuple(revision for _, revision in self._episode(episode_id).decision_steps())

@@ -7,7 +7,8 @@ import numpy as np
 from geometry_msgs.msg import PoseStamped
 from lfd_learner.geometry import quaternion_from_yaw, yaw_from_quaternion
 from lfd_learner.messages import decision_msg, step_from_decision, to_ns, to_time
-from lfd_sim.sim_node import initial_condition_from_msg, initial_condition_msg
+from lfd_sim.messages import episode_event_msg as sim_episode_event_msg
+from lfd_sim.messages import initial_condition_from_msg
 from lfd_sim.world import Outcome
 from nav_msgs.msg import Path
 
@@ -26,17 +27,8 @@ def episode_info_from_msg(msg: EpisodeEvent) -> EpisodeInfo:
 
 def episode_event_msg(info: EpisodeInfo) -> EpisodeEvent:
     """The END event of a finished episode, the START event of a running one."""
-    msg = EpisodeEvent()
-    msg.event = EpisodeEvent.START if info.end_ns is None else EpisodeEvent.END
-    msg.episode_id = info.episode_id
-    msg.phase = info.phase
-    msg.initial_condition = initial_condition_msg(info.initial)
-    msg.outcome = int(info.outcome)
-    msg.start_stamp = to_time(info.start_ns)
-    if info.end_ns is not None:
-        msg.end_stamp = to_time(info.end_ns)
-    msg.steps = info.steps
-    return msg
+    return sim_episode_event_msg(info.episode_id, info.phase, info.initial, info.start_ns, info.end_ns,
+                                 info.outcome, info.steps)
 
 
 def range_from_msg(msg: CritiqueRangeMsg) -> CritiqueRange:
@@ -86,7 +78,7 @@ def record_from_response(response: GetEpisode.Response) -> EpisodeRecord:
                                   p.pose.orientation.w)) for p in robot_poses]
     return EpisodeRecord(
         episode_id=info.episode_id, phase=info.phase, initial=info.initial, outcome=info.outcome,
-        start_ns=info.start_ns, end_ns=info.end_ns if info.end_ns is not None else info.start_ns,
+        start_ns=info.start_ns, end_ns=info.end_ns,
         steps=info.steps, stamps_ns=np.array([to_ns(p.header.stamp) for p in robot_poses], dtype=np.int64),
         robot=np.array(robot, dtype=np.float64).reshape(-1, 3),
         ball=np.array([(p.pose.position.x, p.pose.position.y) for p in ball_poses]).reshape(-1, 2),

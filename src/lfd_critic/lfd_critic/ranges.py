@@ -42,7 +42,7 @@ class CritiqueRange:
         return f"[{self.start:g}, {self.end:g}) g={self.g:g}"
 
 
-def to_ns(seconds: float) -> int:
+def seconds_to_ns(seconds: float) -> int:
     return round(seconds * 1e9)
 
 
@@ -55,13 +55,14 @@ def check_ranges(ranges: Sequence[CritiqueRange], duration_ns: int) -> None:
             raise CritiqueError(f"range {r}: times and label must be finite numbers")
         if not 0.0 <= r.g <= 1.0:
             raise CritiqueError(f"range {r}: label g must be in [0, 1] (0 bad, 1 good)")
-        if to_ns(r.start) >= to_ns(r.end):
+        if seconds_to_ns(r.start) >= seconds_to_ns(r.end):
             raise CritiqueError(f"range {r}: start must be before end")
-        if to_ns(r.start) < 0 or to_ns(r.end) > duration_ns:
+        if seconds_to_ns(r.start) < 0 or seconds_to_ns(r.end) > duration_ns:
             raise CritiqueError(f"range {r} is outside the episode, which lasts {duration_ns / 1e9:g} s")
     for i, a in enumerate(ranges):
         for b in ranges[i + 1:]:
-            overlap = to_ns(a.start) < to_ns(b.end) and to_ns(b.start) < to_ns(a.end)
+            overlap = (seconds_to_ns(a.start) < seconds_to_ns(b.end)
+                       and seconds_to_ns(b.start) < seconds_to_ns(a.end))
             if overlap and a.g != b.g:
                 raise CritiqueError(f"ranges {a} and {b} overlap with different labels")
 
@@ -76,7 +77,7 @@ def steps_in_ranges(record: EpisodeRecord, ranges: Sequence[CritiqueRange]) -> t
     relative = [(step.stamp_ns - record.start_ns, step.index) for step in record.decisions]
     labels: dict[int, float] = {}
     for r in ranges:
-        start, end = to_ns(r.start), to_ns(r.end)
+        start, end = seconds_to_ns(r.start), seconds_to_ns(r.end)
         covered = [index for t, index in relative if start <= t < end]
         if not covered:
             if not relative:

@@ -29,12 +29,13 @@ from lfd_critic.auto_critic import AutoCritic, AutoCriticConfig
 from lfd_critic.episode import EpisodeRecord
 from lfd_learner.atomic_file import write_atomically
 from lfd_learner.memory_file import save_memory
+from lfd_learner.messages import to_ns
 from lfd_sim.parameter_file import node_parameters
 from lfd_sim.world import InitialCondition, WorldConfig
 
 from lfd_experiment.examples import draw_examples
 from lfd_experiment.headless import HeadlessGraph
-from lfd_experiment.metrics import EpisodeSummary, IncompleteRun, Results, summarize, summary_of_event
+from lfd_experiment.metrics import EpisodeSummary, IncompleteRun, Results, summarize
 from lfd_experiment.protocol import ProtocolConfig, run_protocol, summary
 from lfd_experiment.report import write_report
 from lfd_experiment.run_directory import EpisodeLog, new_run_directory, read_episode_log, write_parameters
@@ -106,10 +107,12 @@ def run_once(args: argparse.Namespace, directory: Path, progress: ProgressBar | 
     critic = AutoCritic(AutoCriticConfig.from_parameters(node_parameters(parameters, "auto_critic")), world)
     config = ProtocolConfig(seed=args.seed if args.seed is not None else ProtocolConfig.seed)
     log = EpisodeLog(directory / "episodes.jsonl")
+    episodes: list[EpisodeSummary] = []
     records: dict[int, EpisodeRecord] = {}  # the critique executions, for the Fig. 6 examples
 
     def on_episode(record: EpisodeRecord) -> None:
-        log.append(summary(record))
+        episodes.append(summary(record))
+        log.append(episodes[-1])
         if record.phase == "critique":
             records[record.episode_id] = record
 
@@ -122,7 +125,7 @@ def run_once(args: argparse.Namespace, directory: Path, progress: ProgressBar | 
     started = time.monotonic()
     interrupted = False
     try:
-        episodes = run_protocol(graph, sets, critic, config, progress, on_episode)
+        run_protocol(graph, sets, critic, config, progress, on_episode)
     except KeyboardInterrupt:
         interrupted = True
         print("\ninterrupted: keeping what was done", file=sys.stderr)
@@ -133,7 +136,6 @@ def run_once(args: argparse.Namespace, directory: Path, progress: ProgressBar | 
         else:
             save_memory(graph.memory, directory / "memory.npz")
     wall = time.monotonic() - started
-    episodes = read_episode_log(directory / "episodes.jsonl")
     run_info = {"name": directory.name, "mode": args.mode, "seed": config.seed,
                 "conditions": {name: len(sets[name]) for name in sets}, "episodes": len(episodes),
                 "wall_time_s": round(wall, 1), "interrupted": interrupted}
@@ -202,7 +204,9 @@ def episodes_from_bag(bag: Path) -> list[EpisodeSummary]:
     from lfd_bag.bag_reader import read_messages
 
     ends = [m for m in read_messages(bag, topics=["/lfd/episode"]) if m.message.event == EpisodeEvent.END]
-    return [summary_of_event(m.message) for m in sorted(ends, key=lambda m: m.publish_time_ns)]
+    return [EpisodeSummary(m.episode_id, m.phase, m.initial_condition.set, m.initial_condition.index,
+                           m.outcome, (to_ns(m.end_stamp) - to_ns(m.start_stamp)) / 1e9)
+            for m in (e.message for e in sorted(ends, key=lambda e: e.publish_time_ns))]
 
 
 def command_report(args: argparse.Namespace) -> int:

@@ -35,7 +35,7 @@ def best_rounds(episodes: Sequence[EpisodeSummary], count: int) -> list[tuple[in
     """Up to count critiqued rounds (numbered from 1 in the order they ran) that improved, the
     most improved first."""
     improved = [(n, r) for n, r in enumerate(rounds_of(episodes), 1)
-                if r.critiqued and (improvement(r)[0] or improvement(r)[1] > 0.0)]
+                if r.critiqued and improvement(r) > (False, 0.0)]  # turned, or shorter
     return sorted(improved, key=lambda item: improvement(item[1]), reverse=True)[:count]
 
 

@@ -12,7 +12,7 @@ from pathlib import Path
 import numpy as np
 from lfd_critic.episode import EpisodeRecord
 from lfd_critic.ranges import CritiqueRange, steps_in_ranges
-from lfd_learner.command import STOP, Command
+from lfd_learner.command import STOP
 from lfd_learner.controller import Controller, Step
 from lfd_learner.learner import Learner
 from lfd_learner.memory import Memory
@@ -78,7 +78,7 @@ class HeadlessGraph:
                 observation = self.learner.controller.observe(inputs.robot, inputs.ball_x, inputs.ball_y)
                 recorder.add_observation(inputs.stamp_ns, observation)
                 recorder.add_command(inputs.stamp_ns, command)
-            state, outcome = self.world.step(Command(command.v, command.omega))
+            state, outcome = self.world.step(command)
             self._time_ns += self.dt_ns
         end_ns = self._time_ns
         if learner_drives:

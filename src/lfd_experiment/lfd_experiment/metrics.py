@@ -34,7 +34,7 @@ import math
 from collections.abc import Sequence
 from dataclasses import asdict, dataclass
 
-SUCCESS = 1  # lfd_msgs/EpisodeEvent OUTCOME_SUCCESS
+from lfd_sim.world import Outcome
 
 PAPER = {
     "success": {"critiq": {"initial": 55.00, "final": 71.67, "teacher": 61.67},
@@ -67,15 +67,7 @@ class EpisodeSummary:
 
     @property
     def success(self) -> bool:
-        return self.outcome == SUCCESS
-
-
-def summary_of_event(event: object) -> EpisodeSummary:
-    """The summary of an episode from its END event (lfd_msgs/EpisodeEvent)."""
-    start = event.start_stamp.sec * 1_000_000_000 + event.start_stamp.nanosec
-    end = event.end_stamp.sec * 1_000_000_000 + event.end_stamp.nanosec
-    return EpisodeSummary(event.episode_id, event.phase, event.initial_condition.set,
-                          event.initial_condition.index, event.outcome, (end - start) / 1e9)
+        return self.outcome == Outcome.SUCCESS
 
 
 @dataclass(frozen=True)

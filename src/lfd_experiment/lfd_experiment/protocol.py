@@ -58,8 +58,8 @@ def run_protocol(graph: Graph, sets: dict[str, list[InitialCondition]], critic: 
                  on_episode: Callable[[EpisodeRecord], None] | None = None) -> list[EpisodeSummary]:
     """Run the protocol; the episodes in the order they ran.
 
-    A KeyboardInterrupt stops it between episodes; what was done is kept in the list passed
-    through on_episode (the caller's record of the run).
+    A KeyboardInterrupt stops it between episodes; every episode that ran has been passed to
+    on_episode (the caller's record of the run).
     """
     episodes: list[EpisodeSummary] = []
     total = planned_episodes(sets, config)

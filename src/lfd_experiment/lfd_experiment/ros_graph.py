@@ -16,10 +16,11 @@ from pathlib import Path
 
 import rclpy
 from lfd_critic.episode import EpisodeRecord
-from lfd_critic.messages import record_from_response
+from lfd_critic.messages import range_msg, record_from_response
 from lfd_critic.ranges import CritiqueRange
 from lfd_learner.controller_node import EPISODE_QOS
 from lfd_learner.learner_node import STATUS_QOS
+from lfd_sim.parameter_file import node_parameters
 from lfd_sim.world import InitialCondition
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
@@ -33,7 +34,6 @@ from lfd_experiment.graph import (
     ros_arguments,
     wait_for_endpoints,
 )
-from lfd_msgs.msg import CritiqueRange as CritiqueRangeMsg
 from lfd_msgs.msg import EpisodeEvent, MemoryStatus
 from lfd_msgs.srv import Critique, GetEpisode, Reset
 
@@ -46,6 +46,8 @@ class RosGraph:
     def __init__(self, directory: Path, parameters: Path, record: bool = True) -> None:
         logs = directory / "logs"
         logs.mkdir(exist_ok=True)
+        # The phases whose demonstrations the learner adds to its memory (and announces on lfd/memory).
+        self._record_phases = list(node_parameters(parameters, "learner")["record_phases"])
         self._processes: list[NodeProcess] = []
         arguments = ros_arguments([parameters])
         for package, executable in NODES:
@@ -134,7 +136,7 @@ class RosGraph:
             raise GraphError(f"reset refused: {response.message}")
         episode_id = response.episode_id
         self._wait(lambda: episode_id in self._ended, f"the end of episode {episode_id}")
-        if phase == "train":
+        if phase in self._record_phases:
             self._wait(lambda: self._memory is not None and self._memory.last_trajectory == episode_id,
                        f"the learner to add demonstration {episode_id}")
         deadline = time.monotonic() + TIMEOUT
@@ -147,8 +149,8 @@ class RosGraph:
             time.sleep(0.002)
 
     def critique(self, record: EpisodeRecord, ranges: Sequence[CritiqueRange]) -> int:
-        request = Critique.Request(episode_id=record.episode_id, source="auto", ranges=[
-            CritiqueRangeMsg(start=r.start, end=r.end, g=r.g) for r in ranges])
+        request = Critique.Request(episode_id=record.episode_id, source="auto",
+                                   ranges=[range_msg(r) for r in ranges])
         response = self._call(self._critique, request)
         if not response.success:
             raise GraphError(f"critique of episode {record.episode_id} refused: {response.message}")

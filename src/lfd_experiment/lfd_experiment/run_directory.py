@@ -15,7 +15,6 @@ from __future__ import annotations
 
 import json
 import os
-import shutil
 from dataclasses import asdict
 from datetime import datetime
 from pathlib import Path
@@ -46,11 +45,6 @@ def write_parameters(source: Path, target: Path, overrides: dict[str, dict[str, 
         document.setdefault(node, {}).setdefault("ros__parameters", {}).update(parameters)
     text = f"# Generated from {source} for this run; the nodes and the headless run read it.\n"
     target.write_text(text + yaml.safe_dump(document, sort_keys=False))
-
-
-def copy_file(source: Path, target: Path) -> Path:
-    shutil.copyfile(source, target)
-    return target
 
 
 class EpisodeLog:

@@ -3,7 +3,8 @@
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from collections.abc import Mapping
+from dataclasses import dataclass, fields
 
 
 @dataclass(frozen=True)
@@ -14,6 +15,11 @@ class Limits:
     omega_max: float = 3.0  # rad/s
     v_dot_max: float = 3.0  # m/s^2
     omega_dot_max: float = 7.0  # rad/s^2
+
+    @classmethod
+    def from_parameters(cls, parameters: Mapping[str, object]) -> Limits:
+        """The limits of a node's parameters (config/lfd.yaml's /** section)."""
+        return cls(*(float(parameters[f.name]) for f in fields(cls)))  # type: ignore[arg-type]
 
     def __post_init__(self) -> None:
         for name in ("v_max", "omega_max", "v_dot_max", "omega_dot_max"):

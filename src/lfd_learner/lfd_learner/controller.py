@@ -38,7 +38,8 @@ class Step:
 
 
 class NonFiniteObservation(ValueError):
-    """The inputs gave an observation with NaN or infinite values: do not drive on it."""
+    """The inputs gave an observation, or the policy a command, with NaN or infinite values:
+    do not drive on it."""
 
 
 class Controller:

@@ -20,16 +20,20 @@ running graph sees: the history of episode events (transient local) comes in whi
 inputs already arrive. With follow_episodes false the node drives whenever it is enabled.
 
 Safety: the node sends a zero command, at every control tick, while it should be driving and
-its inputs are older than input_timeout (in an episode, once its first step was taken: before,
-the node has commanded nothing to stop); on every step while it is disabled (service ~/enable),
-has no policy, or its inputs give no finite observation. Commands stay within the Table 1 limits.
+the inputs of its last step (the older of their odometry and ball pose) are older than
+input_timeout (in an episode, once its first step was taken: before, the node has commanded
+nothing to stop); inputs that old are not driven on. Messages that keep coming but make no step
+(stamps that never pair, a ball in a foreign frame) therefore stop the robot too. It sends a
+zero command on every step while it is disabled (service ~/enable), has no policy, or its
+inputs give no finite observation. Commands stay within the Table 1 limits.
 """
 
 from __future__ import annotations
 
 import enum
+from collections import deque
 from collections.abc import Callable
-from dataclasses import dataclass
+from dataclasses import dataclass, fields
 from typing import TypeVar
 
 import numpy as np
@@ -41,23 +45,17 @@ from rclpy.executors import ExternalShutdownException
 from rclpy.experimental.events_executor import EventsExecutor
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
-from rclpy.serialization import deserialize_message
 from std_srvs.srv import SetBool
 
 from lfd_learner.command import STOP, Command, Limits
 from lfd_learner.controller import Controller, NonFiniteObservation, Step
 from lfd_learner.inputs import FrameError, Inputs, InputSync
 from lfd_learner.messages import (
-    ball_from_cdr,
-    ball_from_msg,
-    command_from_cdr,
-    command_from_twist,
-    odometry_from_cdr,
-    odometry_from_msg,
     set_time,
     set_twist,
     to_ns,
 )
+from lfd_learner.serialized import ball_from_data, odometry_from_data
 from lfd_msgs.msg import EpisodeEvent
 
 # Inputs are taken reliably and all kept until taken: nothing is dropped while a callback runs
@@ -101,9 +99,8 @@ class ControllerNode(Node):
         super().__init__(node_name)
         rate = self.declare_parameter("control_rate", 25.0).value
         self.dt = 1.0 / rate
-        self.limits = Limits(*(self.declare_parameter(name, default).value for name, default in
-                               (("v_max", 2.0), ("omega_max", 3.0), ("v_dot_max", 3.0),
-                                ("omega_dot_max", 7.0))))
+        self.limits = Limits.from_parameters({f.name: self.declare_parameter(f.name, f.default).value
+                                              for f in fields(Limits)})
         self.stamped_cmd = self.declare_parameter("stamped_cmd", False).value
         sync = self.declare_parameter("input_sync", "exact").value
         if sync not in ("exact", "latest"):
@@ -118,7 +115,8 @@ class ControllerNode(Node):
         self.controller = Controller(None, self.limits, self.dt)
         self.sync = InputSync(exact=sync == "exact")
         self.episode: Episode | None = None
-        self._pending: list[Inputs] = []
+        self._pending: deque[Inputs] = deque(maxlen=_PENDING)
+        self._acted_ns: int | None = None  # Inputs.oldest_ns of the last step driven
         self._stopped = False  # the last command sent was a stop for lack of inputs
 
         self._cmd_type = TwistStamped if self.stamped_cmd else Twist
@@ -157,12 +155,10 @@ class ControllerNode(Node):
     # Inputs -------------------------------------------------------------------------------
 
     def _on_odometry(self, data: bytes) -> None:
-        odometry = odometry_from_cdr(data) or odometry_from_msg(deserialize_message(data, Odometry))
-        self._take(self.sync.add_odometry, odometry)
+        self._take(self.sync.add_odometry, odometry_from_data(data))
 
     def _on_ball(self, data: bytes) -> None:
-        ball = ball_from_cdr(data) or ball_from_msg(deserialize_message(data, PoseStamped))
-        self._take(self.sync.add_ball, ball)
+        self._take(self.sync.add_ball, ball_from_data(data))
 
     def _take(self, add: Callable[[T], Inputs | None], item: T) -> None:
         inputs = self._paired(add, item)
@@ -186,14 +182,13 @@ class ControllerNode(Node):
         if (episode is None or inputs.stamp_ns < episode.start_ns
                 or (episode.end_ns is not None and inputs.stamp_ns > episode.end_ns)
                 or (not episode.begun and inputs.stamp_ns - episode.start_ns > self.input_timeout_ns)):
-            self._pending = [*self._pending[-(_PENDING - 1):], inputs]
+            self._pending.append(inputs)
             return
         episode.begun = True
         if episode.role is not Role.IDLE:
             self._act(inputs, episode, episode.role)
 
     def _act(self, inputs: Inputs, episode: Episode | None, role: Role) -> None:
-        self._stopped = False
         if role is Role.RECORD:
             try:
                 observation = self.controller.observe(inputs.robot, inputs.ball_x, inputs.ball_y)
@@ -202,6 +197,10 @@ class ControllerNode(Node):
                 return
             self.on_observation(inputs.stamp_ns, observation, episode)
             return
+        if self._stale(inputs.oldest_ns):
+            return  # e.g. a backlog after a stall: not to drive on (the control tick stops the robot)
+        self._acted_ns = inputs.oldest_ns
+        self._stopped = False
         if not self.enabled or self.controller.policy is None:
             self.controller.interrupt()
             self.send(STOP, inputs.stamp_ns)
@@ -239,7 +238,9 @@ class ControllerNode(Node):
             self.episode = episode
             self.controller.reset()
             self.on_episode_start(episode)
-            pending, self._pending = self._pending, []
+            self._acted_ns = None
+            pending = list(self._pending)
+            self._pending.clear()
             for inputs in pending:
                 if inputs.stamp_ns >= episode.start_ns:
                     self._on_inputs(inputs)
@@ -268,22 +269,28 @@ class ControllerNode(Node):
         role = self._active_role()
         if role is None:
             return
-        now_ns = self.get_clock().now().nanoseconds
-        newest = self.sync.oldest_input_ns()
-        begun = self.episode is None or self.episode.begun  # (None: not following episodes)
-        if role is Role.DRIVE and begun and (newest is None or now_ns - newest > self.input_timeout_ns):
-            if not self._stopped:
-                self.get_logger().warning("inputs are stale: stopping the robot")
-            self._stopped = True
-            self.controller.interrupt()
-            self.send(STOP, now_ns)
-            return
         if not self.sync.exact:
             # Through the episode's window like exact steps: the first tick of an episode must
             # not act on the newest inputs of the one before.
             inputs = self._paired(self.sync.latest)
             if inputs is not None:
                 self._on_inputs(inputs)
+        begun = self.episode is None or self.episode.begun  # (None: not following episodes)
+        if role is Role.DRIVE and begun and self._stale(self._acted_ns):
+            self._stop_stale(self.get_clock().now().nanoseconds)
+
+    def _stale(self, inputs_ns: int | None) -> bool:
+        """Inputs of this stamp (None: none yet) are too old to drive on. Judged by the steps
+        taken, not the messages received: odometry and ball poses that keep coming but never
+        make a step (stamps that do not pair, a ball in a foreign frame) go stale too."""
+        return inputs_ns is None or self.get_clock().now().nanoseconds - inputs_ns > self.input_timeout_ns
+
+    def _stop_stale(self, stamp_ns: int) -> None:
+        if not self._stopped:
+            self.get_logger().warning("inputs are stale: stopping the robot")
+        self._stopped = True
+        self.controller.interrupt()
+        self.send(STOP, stamp_ns)
 
     def _on_enable(self, request: SetBool.Request, response: SetBool.Response) -> SetBool.Response:
         self.enabled = request.data
@@ -294,16 +301,6 @@ class ControllerNode(Node):
         response.success = True
         response.message = "enabled" if self.enabled else "disabled: sending zero commands"
         return response
-
-
-def command_from_data(data: bytes, stamped: bool) -> tuple[int | None, Command]:
-    """The stamp (ns; None for a Twist) and command of a serialized Twist or TwistStamped from
-    cmd_vel: read from its bytes, or decoded by rclpy when they are not plain CDR."""
-    read = command_from_cdr(data, stamped)
-    if read is None:
-        msg = deserialize_message(data, TwistStamped if stamped else Twist)
-        read = to_ns(msg.header.stamp) if stamped else None, command_from_twist(msg)
-    return read
 
 
 def spin(node_factory: Callable[[], Node], args: list[str] | None = None) -> None:

@@ -24,10 +24,11 @@ from lfd_learner.geometry import Pose2D, to_odom
 class Inputs:
     """What one control step acts on, in the odometry frame."""
 
-    stamp_ns: int
+    stamp_ns: int  # the odometry's
     robot: Pose2D
     ball_x: float
     ball_y: float
+    oldest_ns: int  # stamp of the older of the odometry and the ball pose: how fresh the step is
 
 
 @dataclass(frozen=True)
@@ -64,7 +65,7 @@ def pair(odometry: Odometry, ball: BallPose) -> Inputs:
         raise FrameError(
             f"ball pose is in frame {ball.frame_id!r}; expected the odometry frame "
             f"{odometry.frame_id!r} or the robot frame {odometry.child_frame_id!r}")
-    return Inputs(odometry.stamp_ns, odometry.pose, x, y)
+    return Inputs(odometry.stamp_ns, odometry.pose, x, y, min(odometry.stamp_ns, ball.stamp_ns))
 
 
 _UNPAIRED = 64  # exact mode: unpaired messages kept per input
@@ -78,19 +79,13 @@ class InputSync:
         self._odometry: dict[int, Odometry] = {}
         self._balls: dict[int, BallPose] = {}
         self._last_ns = -1  # stamp of the last step handed out
-        self._newest_odometry: Odometry | None = None
-        self._newest_ball_ns: dict[str, int] = {}  # by frame
 
     def add_odometry(self, odometry: Odometry) -> Inputs | None:
         """Keep it; in exact mode, the step it completes, if any."""
-        if self._newest_odometry is None or odometry.stamp_ns > self._newest_odometry.stamp_ns:
-            self._newest_odometry = odometry
         return self._keep(self._odometry, odometry.stamp_ns, odometry)
 
     def add_ball(self, ball: BallPose) -> Inputs | None:
         """Keep it; in exact mode, the step it completes, if any."""
-        if ball.stamp_ns > self._newest_ball_ns.get(ball.frame_id, -1):
-            self._newest_ball_ns[ball.frame_id] = ball.stamp_ns
         return self._keep(self._balls, ball.stamp_ns, ball)
 
     def latest(self) -> Inputs | None:
@@ -107,17 +102,6 @@ class InputSync:
             return None
         self._last_ns = stamp_ns
         return pair(self._odometry[stamp_ns], self._balls[max(self._balls)])
-
-    def oldest_input_ns(self) -> int | None:
-        """Stamp of the older of the newest odometry and the newest usable ball pose (None
-        until both arrived): how fresh the inputs are. A ball pose in a frame the odometry
-        does not name does not count, so inputs of that kind go stale."""
-        odometry = self._newest_odometry
-        if odometry is None:
-            return None
-        balls = [self._newest_ball_ns.get(frame) for frame in (odometry.frame_id, odometry.child_frame_id)]
-        balls = [stamp for stamp in balls if stamp is not None]
-        return min(odometry.stamp_ns, max(balls)) if balls else None
 
     def _keep(self, store: dict, stamp_ns: int, item: Odometry | BallPose) -> Inputs | None:
         if not self.exact:

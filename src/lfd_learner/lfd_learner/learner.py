@@ -36,13 +36,10 @@ class Trace:
 class Learner:
     def __init__(self, memory: Memory, limits: Limits, dt: float, *, kappa: float = 0.1,
                  cap: float = 1.0, traces_kept: int = 500) -> None:
-        self.limits = limits
-        self.dt = dt
         self.kappa = kappa
         self.cap = cap
         self.traces_kept = traces_kept
         self.controller = Controller(None, limits, dt)
-        self.memory = memory
         self.use(memory)
         self._traces: OrderedDict[int, Trace] = OrderedDict()
 
@@ -91,7 +88,7 @@ class Learner:
 
     def recorder(self) -> DemonstrationRecorder:
         """A recorder for a demonstration under this learner's limits and control period."""
-        return DemonstrationRecorder(self.limits, self.dt)
+        return DemonstrationRecorder(self.controller.limits, self.controller.dt)
 
     def with_demonstration(self, episode_id: int, recorder: DemonstrationRecorder,
                            end_ns: int) -> Memory:

@@ -23,13 +23,14 @@ from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 
 from lfd_learner.command import Command
 from lfd_learner.controller import Step
-from lfd_learner.controller_node import INPUT_QOS, ControllerNode, Episode, Role, command_from_data, spin
+from lfd_learner.controller_node import INPUT_QOS, ControllerNode, Episode, Role, spin
 from lfd_learner.critique_update import CritiqueError
 from lfd_learner.demonstration import DemonstrationRecorder
 from lfd_learner.learner import Learner
 from lfd_learner.memory import Memory
 from lfd_learner.memory_file import MemoryFileError, load_memory, save_memory
 from lfd_learner.messages import decision_msg, to_time
+from lfd_learner.serialized import command_from_data
 from lfd_msgs.msg import Decision, EpisodeEvent, MemoryStatus
 from lfd_msgs.srv import ApplyCritique
 
@@ -64,7 +65,6 @@ class LearnerNode(ControllerNode):
         self.learner = Learner(memory, self.limits, self.dt, kappa=kappa, cap=cap,
                                traces_kept=traces_kept)
         self.controller = self.learner.controller
-        self._last_trajectory = int(memory.trajectory[-1]) if len(memory) else 0
 
         self._recording: tuple[Episode, DemonstrationRecorder] | None = None
         # Commands that arrive before the START event of their demonstration.
@@ -112,7 +112,7 @@ class LearnerNode(ControllerNode):
         if self._recording is not None and self._recording[0] is episode:
             if self._demonstration_complete():
                 self._finish_demonstration()
-            else:
+            elif self._grace_timer is None:
                 # On the steady clock: sim time stands still after a lockstep run's last step.
                 self._grace_timer = self.create_timer(self.demonstration_grace, self._finish_demonstration,
                                                       clock=Clock(clock_type=ClockType.STEADY_TIME))
@@ -141,13 +141,16 @@ class LearnerNode(ControllerNode):
         elif episode.end_ns is not None and self._demonstration_complete():
             self._finish_demonstration()
 
+    def _recorded(self, episode: Episode, recorder: DemonstrationRecorder) -> tuple[int, int]:
+        """Steps of the episode observed, and how many of them lack the teacher's command
+        (counted only with stamped commands, which tell their step)."""
+        missing = recorder.missing_commands(episode.end_ns) if self.stamped_cmd else 0
+        return recorder.steps_before(episode.end_ns), missing
+
     def _demonstration_complete(self) -> bool:
-        """Every step the episode took has its observation and (with stamped commands, which
-        tell their step) its command: the demonstration can be added."""
+        """Every step the episode took has its observation and command: it can be added."""
         episode, recorder = self._recording
-        observed = recorder.steps_before(episode.end_ns)
-        return observed == episode.steps and (not self.stamped_cmd or
-                                              recorder.missing_commands(episode.end_ns) == 0)
+        return self._recorded(episode, recorder) == (episode.steps, 0)
 
     def _finish_demonstration(self) -> None:
         if self._grace_timer is not None:
@@ -162,8 +165,7 @@ class LearnerNode(ControllerNode):
         if end_ns is None or episode.outcome == EpisodeEvent.OUTCOME_ABORTED:
             self.get_logger().warning(f"episode {episode.episode_id} did not end: not recorded")
             return
-        recorded = recorder.steps_before(end_ns)
-        missing = recorder.missing_commands(end_ns) if self.stamped_cmd else 0
+        recorded, missing = self._recorded(episode, recorder)
         if recorded < episode.steps or missing:
             # Stamped commands tell their step: one missing was lost, and a demonstration with
             # a hole would teach the robot to hold its speed there. Better none.
@@ -172,7 +174,6 @@ class LearnerNode(ControllerNode):
                                     "not recorded")
             return
         if self._commit(self.learner.with_demonstration(episode.episode_id, recorder, end_ns)):
-            self._last_trajectory = episode.episode_id
             self._publish_status()
 
     # Critique -----------------------------------------------------------------------------
@@ -218,7 +219,7 @@ class LearnerNode(ControllerNode):
         msg.lookup = self.memory.lookup
         msg.datapoints = len(self.memory)
         msg.trajectories = len(np.unique(self.memory.trajectory))
-        msg.last_trajectory = self._last_trajectory
+        msg.last_trajectory = int(self.memory.trajectory[-1]) if len(self.memory) else 0
         msg.revision = self.memory.revision
         msg.file = str(self.memory_file)
         self.status_publisher.publish(msg)

@@ -23,7 +23,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
-from lfd_learner.command import Command, Limits, clamp
+from lfd_learner.command import Command, Limits, limit_command
 from lfd_learner.geometry import wrap_angle
 
 
@@ -47,26 +47,21 @@ class BallState:
     vx: float
     vy: float
 
-    @property
-    def speed(self) -> float:
-        return math.hypot(self.vx, self.vy)
-
-
-def track(speed: float, command: float, accel_max: float, speed_max: float, dt: float) -> float:
-    """One step of a speed controller: toward the command, within the acceleration and speed limits."""
-    target = clamp(command, -speed_max, speed_max)
-    step = accel_max * dt
-    return clamp(target, speed - step, speed + step)
-
 
 def step_robot(robot: RobotState, command: Command, limits: Limits, dt: float) -> RobotState:
-    """Eq. 4-6, then the speeds track the command."""
+    """Eq. 4-6, then the speeds track the command (lfd_learner.command.limit_command, from the
+    current speeds).
+
+    Raises:
+        ValueError: the command is not finite.
+    """
+    speeds = limit_command(command, Command(robot.v, robot.omega), limits, dt)
     return RobotState(
         x=robot.x + robot.v * math.cos(robot.theta) * dt,
         y=robot.y + robot.v * math.sin(robot.theta) * dt,
         theta=wrap_angle(robot.theta + robot.omega * dt),
-        v=track(robot.v, command.v, limits.v_dot_max, limits.v_max, dt),
-        omega=track(robot.omega, command.omega, limits.omega_dot_max, limits.omega_max, dt),
+        v=speeds.v,
+        omega=speeds.omega,
     )
 
 

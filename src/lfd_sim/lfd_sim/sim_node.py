@@ -26,18 +26,19 @@ from pathlib import Path
 
 from geometry_msgs.msg import PoseStamped, Twist, TwistStamped
 from lfd_learner.command import STOP, Command
-from lfd_learner.controller_node import EPISODE_QOS, INPUT_QOS, LOCKSTEP_STATE_QOS, command_from_data, spin
+from lfd_learner.controller_node import EPISODE_QOS, INPUT_QOS, LOCKSTEP_STATE_QOS, spin
 from lfd_learner.geometry import quaternion_from_yaw
 from lfd_learner.messages import set_time, to_time
+from lfd_learner.serialized import command_from_data
 from nav_msgs.msg import Odometry
 from rclpy.node import Node
 from rclpy.qos import QoSProfile, ReliabilityPolicy
 from rosgraph_msgs.msg import Clock
 
 from lfd_msgs.msg import EpisodeEvent
-from lfd_msgs.msg import InitialCondition as InitialConditionMsg
 from lfd_msgs.srv import Reset
 from lfd_sim import initial_conditions
+from lfd_sim.messages import episode_event_msg, initial_condition_from_msg, initial_condition_msg
 from lfd_sim.world import InitialCondition, InvalidInitialCondition, Outcome, World, WorldConfig, WorldState
 
 PHASES = ("train", "critique", "test", "teacher")
@@ -56,18 +57,6 @@ class RunningEpisode:
     phase: str
     initial: InitialCondition
     start_ns: int
-
-
-def initial_condition_msg(initial: InitialCondition) -> InitialConditionMsg:
-    return InitialConditionMsg(
-        set=initial.set, index=initial.index, ball_x=initial.ball_x, ball_y=initial.ball_y,
-        ball_vx=initial.ball_vx, ball_vy=initial.ball_vy, robot_x=initial.robot_x,
-        robot_y=initial.robot_y, robot_theta=initial.robot_theta)
-
-
-def initial_condition_from_msg(msg: InitialConditionMsg) -> InitialCondition:
-    return InitialCondition(msg.ball_x, msg.ball_y, msg.ball_vx, msg.ball_vy, msg.robot_x,
-                            msg.robot_y, msg.robot_theta, msg.set, msg.index)
 
 
 class StateMessages:
@@ -201,7 +190,6 @@ class SimulatorNode(Node):
             self._advance()
 
     def _advance(self) -> None:
-        self._watchdog.cancel()
         self._time_ns += self.dt_ns
         self._step(self._command, self._time_ns)
 
@@ -235,7 +223,7 @@ class SimulatorNode(Node):
         self.episode = RunningEpisode(self._next_episode_id, request.phase, initial, start_ns)
         self._next_episode_id += 1
         self._command, self._command_ns = STOP, None
-        self.episode_publisher.publish(self._event(EpisodeEvent.START, Outcome.NONE))
+        self.episode_publisher.publish(self._event())
         self._publish_state(state, start_ns)
         if self.lockstep:
             self._await_command()
@@ -254,26 +242,21 @@ class SimulatorNode(Node):
         return initial_condition_from_msg(request.initial_condition)
 
     def _end(self, outcome: Outcome) -> None:
-        self.episode_publisher.publish(self._event(EpisodeEvent.END, outcome))
+        self.episode_publisher.publish(self._event(outcome))
         self.get_logger().info(f"episode {self.episode.episode_id} ({self.episode.phase}): "
                                f"{outcome.name.lower()} after {self.world.state.step} steps")
         self.episode = None
         if self.lockstep:
             self._watchdog.cancel()
 
-    def _event(self, event: int, outcome: Outcome) -> EpisodeEvent:
-        episode = self.episode
-        msg = EpisodeEvent()
-        msg.event = event
-        msg.episode_id = episode.episode_id
-        msg.phase = episode.phase
-        msg.initial_condition = initial_condition_msg(episode.initial)
-        msg.outcome = int(outcome)
-        msg.start_stamp = to_time(episode.start_ns)
-        if event == EpisodeEvent.END:
-            msg.end_stamp = to_time(self._stamp_ns)
-            msg.steps = self.world.state.step
-        return msg
+    def _event(self, outcome: Outcome | None = None) -> EpisodeEvent:
+        """The running episode's START event, or (given its outcome) its END event at the state
+        last published."""
+        e = self.episode
+        if outcome is None:
+            return episode_event_msg(e.episode_id, e.phase, e.initial, e.start_ns)
+        return episode_event_msg(e.episode_id, e.phase, e.initial, e.start_ns, self._stamp_ns, outcome,
+                                 self.world.state.step)
 
     def _publish_state(self, state: WorldState, stamp_ns: int) -> None:
         self._stamp_ns = stamp_ns

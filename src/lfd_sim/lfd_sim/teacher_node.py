@@ -17,8 +17,9 @@ class TeacherNode(ControllerNode):
     def __init__(self) -> None:
         super().__init__("teacher", drive_phases=["train", "teacher"], record_phases=[])
         defaults = TeacherRules()
-        rules = TeacherRules(**{name: self.declare_parameter(name, getattr(defaults, name)).value
-                                for name in TeacherRules.__dataclass_fields__})
+        parameters = {name: self.declare_parameter(name, getattr(defaults, name)).value
+                      for name in TeacherRules.__dataclass_fields__}
+        rules = TeacherRules.from_parameters(parameters)
         self.controller.policy = TeacherPolicy(rules, self.limits, self.dt)
 
 

@@ -81,7 +81,7 @@ class WorldConfig:
              if isinstance(value, (int, float)) and not isinstance(value, bool)}
         return cls(
             dt=1.0 / p["control_rate"],
-            limits=Limits(p["v_max"], p["omega_max"], p["v_dot_max"], p["omega_dot_max"]),
+            limits=Limits.from_parameters(p),
             alpha=p["alpha"],
             ball_speed_max=p["ball_speed_max"],
             bounds=Bounds(p["x_min"], p["x_max"], p["y_min"], p["y_max"]),
@@ -127,7 +127,7 @@ def measured_inputs(state: WorldState, stamp_ns: int) -> Inputs:
     """What a controller receives of this state through the simulator's messages: the heading
     passes through the odometry's quaternion, positions pass unchanged."""
     yaw = yaw_from_quaternion(*quaternion_from_yaw(state.robot.theta))
-    return Inputs(stamp_ns, Pose2D(state.robot.x, state.robot.y, yaw), state.ball.x, state.ball.y)
+    return Inputs(stamp_ns, Pose2D(state.robot.x, state.robot.y, yaw), state.ball.x, state.ball.y, stamp_ns)
 
 
 class InvalidInitialCondition(ValueError):
@@ -194,7 +194,11 @@ class World:
         return self._state
 
     def step(self, command: Command) -> tuple[WorldState, Outcome]:
-        """Apply the command for one control period; the new state and its outcome."""
+        """Apply the command for one control period; the new state and its outcome.
+
+        Raises:
+            ValueError: the command is not finite (the simulator node takes such a one as a stop).
+        """
         if self._state is None:
             raise RuntimeError("step() before reset()")
         state = self._state
