@@ -43,7 +43,6 @@ class NearestNeighbourPolicy:
             for dims in self._dims
         ]
         self._m = [(memory.m[:, g], memory.m[:, g].tolist()) for g in range(len(memory.groups))]
-        self._actions = memory.actions.tolist()  # read per step: a list beats numpy for scalars
 
     def with_memory(self, memory: Memory) -> NearestNeighbourPolicy:
         """The policy over an updated memory; the trees are kept when only m changed."""
@@ -59,7 +58,7 @@ class NearestNeighbourPolicy:
                                          strict=True):
             datapoint, distance = index.query(z[dims], *m)
             for a in group.action_dims:
-                delta[a] = self._actions[datapoint][a]
+                delta[a] = float(self.memory.actions[datapoint, a])
             datapoints.append(datapoint)
             distances.append(distance)
         command = Command(previous.v + delta[V], previous.omega + delta[OMEGA])
