@@ -159,6 +159,20 @@ def test_a_steps_freshness_is_the_older_of_its_odometry_and_ball() -> None:
     assert exact.add_ball(ball(100)).oldest_ns == 100
 
 
+def test_a_stamp_later_than_its_arrival_counts_as_its_arrival() -> None:
+    """A sender's clock ahead of the node's must not make a step look fresh."""
+    sync = InputSync(exact=False)
+    sync.add_odometry(odometry(10_000), received_ns=90)
+    sync.add_ball(ball(95), received_ns=100)
+    assert sync.latest().oldest_ns == 90  # the odometry arrived at 90, stamped 10,000
+    sync.add_odometry(odometry(20_000), received_ns=130)
+    sync.add_ball(ball(120), received_ns=140)
+    assert sync.latest().oldest_ns == 120  # a stamp earlier than its arrival counts as it is
+    exact = InputSync(exact=True)
+    exact.add_odometry(odometry(10_000), received_ns=50)
+    assert exact.add_ball(ball(10_000), received_ns=60).oldest_ns == 50
+
+
 def odometry_message(rng: np.random.Generator, frame_id: str, child_frame_id: str) -> OdometryMsg:
     msg = OdometryMsg()
     msg.header.stamp.sec, msg.header.stamp.nanosec = (int(rng.integers(0, 2**31)),

@@ -389,28 +389,37 @@ def test_without_stamped_cmd_each_step_gets_one_plain_twist(node_processes: list
         assert [command for _, command in world.commands] == [step.command for step in expected]
 
 
+@pytest.mark.parametrize("case", ["plain", "after_an_episode_start", "stamped_in_the_future"])
 def test_stale_inputs_stop_the_robot_within_two_control_periods(
-        world: World, node_processes: list, tmp_path: Path) -> None:
-    """On the wall clock: inputs at the control rate, then none. The stop is judged on the
-    learner's own clock, the stamp of its zero commands (stamped_cmd): it must not come while
-    the inputs are fresh, and must come within two control periods after they went stale
-    (input_timeout, default two periods, after the last input). Its control timer ticks once a
-    period, so on an idle machine the first zero command comes within one period; SLACK allows
-    for the timer callback being late when the shared machine is loaded."""
+        world: World, node_processes: list, tmp_path: Path, case: str) -> None:
+    """README's real-base setup (follow_episodes false) on the wall clock: inputs at the control
+    rate, then none. The stop is judged on the learner's own clock, the stamp of its zero
+    commands (stamped_cmd): it must not come while the inputs are fresh, and must come within
+    two control periods after they went stale (input_timeout, default two periods, after the
+    last input was sent). Its control timer ticks once a period, so on an idle machine the first
+    zero command comes within one period; SLACK allows for the timer callback being late when
+    the shared machine is loaded.
+
+    The same must hold when an episode's START arrives (the node does not follow episodes) and
+    when the sender's clock is 10 s ahead: its stamps must not keep the inputs fresh."""
     slack_ns = 300_000_000
     timeout_ns = 2 * DT_NS  # input_timeout's default
+    ahead_ns = 10_000_000_000 if case == "stamped_in_the_future" else 0
     start_learner(node_processes, tmp_path, saved_memory(tmp_path), use_sim_time=False,
                   follow_episodes=False)
     world.wait_for_learner(sim_time=False)
-    stamps = []
+    if case == "after_an_episode_start":
+        world.episode_event(EpisodeEvent.START, 1, "test", world.node.get_clock().now().nanoseconds)
+    sent, stamps = [], []
     next_time = time.monotonic()
     for state in states(50):
-        stamps.append(world.node.get_clock().now().nanoseconds)
+        sent.append(world.node.get_clock().now().nanoseconds)
+        stamps.append(sent[-1] + ahead_ns)
         world.publish(stamps[-1], state)
         next_time += DT
         time.sleep(max(0.0, next_time - time.monotonic()))  # the control rate, not a wait
-    last = stamps[-1]
-    assert wait_for(lambda: world.commands_at(last), TIMEOUT), "the last step got no command"
+    assert wait_for(lambda: world.commands_at(stamps[-1]), TIMEOUT), "the last step got no command"
+    last = sent[-1]
 
     def stops() -> list[tuple[int, Command]]:
         return [(stamp, command) for stamp, command in list(world.commands)
@@ -422,6 +431,29 @@ def test_stale_inputs_stop_the_robot_within_two_control_periods(
     assert first - last > timeout_ns, "stopped while the inputs were still fresh"
     late_ns = first - (last + timeout_ns)
     assert late_ns <= 2 * DT_NS + slack_ns, f"first zero command {late_ns / 1e6:.0f} ms after going stale"
+
+
+def test_leaving_a_driven_episode_stops_the_robot(world: World, node_processes: list,
+                                                  tmp_path: Path) -> None:
+    """On sim time, following episodes: at an episode's END the learner withdraws its last
+    command with a zero one; and when the END never comes and the next episode starts, the
+    first control tick does it."""
+    start_learner(node_processes, tmp_path, saved_memory(tmp_path))
+    world.wait_for_learner()
+    run = states(12)
+    for episode_id, start_ns, ended in ((1, 5_000_000_000, True), (2, 10_000_000_000, False)):
+        world.start_episode(episode_id, start_ns)
+        driven = [world.step(stamp_of(start_ns, i), state) for i, state in enumerate(run)]
+        assert driven[-1] != STOP, "the synthetic memory should leave the robot moving"
+        before = len(world.commands)
+        if ended:
+            world.end_episode(episode_id, start_ns, len(run))
+        else:  # the next episode starts, its END lost; the clock goes on
+            world.start_episode(episode_id + 1, 20_000_000_000)
+            for i in range(1, 4):
+                world.clock.publish(Clock(clock=to_time(20_000_000_000 + i * DT_NS)))
+        assert wait_for(lambda: len(world.commands) > before, TIMEOUT), "no zero command"  # noqa: B023
+        assert world.commands[before][1] == STOP
 
 
 def test_inputs_that_keep_coming_but_never_pair_stop_the_robot(

@@ -21,11 +21,14 @@ inputs already arrive. With follow_episodes false the node drives whenever it is
 
 Safety: the node sends a zero command, at every control tick, while it should be driving and
 the inputs of its last step (the older of their odometry and ball pose) are older than
-input_timeout (in an episode, once its first step was taken: before, the node has commanded
-nothing to stop); inputs that old are not driven on. Messages that keep coming but make no step
-(stamps that never pair, a ball in a foreign frame) therefore stop the robot too. It sends a
-zero command on every step while it is disabled (service ~/enable), has no policy, or its
-inputs give no finite observation. Commands stay within the Table 1 limits.
+input_timeout (in an episode, once its first step was taken); inputs that old are not driven
+on. Messages that keep coming but make no step (stamps that never pair, a ball in a foreign
+frame) therefore stop the robot too. On the wall clock an input's age is counted from its
+arrival where its stamp is later (a sender's clock ahead of the node's). It sends a zero
+command on every step while it is disabled (service ~/enable), has no policy, or its inputs
+give no finite observation; and one when it stops driving with a command of its own in force
+(at the END of an episode it drove, or at the first tick after, whatever episode events came
+or did not). Commands stay within the Table 1 limits.
 """
 
 from __future__ import annotations
@@ -34,13 +37,13 @@ import enum
 from collections import deque
 from collections.abc import Callable
 from dataclasses import dataclass, fields
-from typing import TypeVar
 
 import numpy as np
 import rclpy
 from geometry_msgs.msg import PoseStamped, Twist, TwistStamped
 from nav_msgs.msg import Odometry
 from rcl_interfaces.msg import ParameterDescriptor, ParameterType
+from rclpy.clock import ROSClock
 from rclpy.executors import ExternalShutdownException
 from rclpy.experimental.events_executor import EventsExecutor
 from rclpy.node import Node
@@ -49,7 +52,8 @@ from std_srvs.srv import SetBool
 
 from lfd_learner.command import STOP, Command, Limits
 from lfd_learner.controller import Controller, NonFiniteObservation, Step
-from lfd_learner.inputs import FrameError, Inputs, InputSync
+from lfd_learner.inputs import BallPose, FrameError, Inputs, InputSync
+from lfd_learner.inputs import Odometry as OdometryReading
 from lfd_learner.messages import (
     set_time,
     set_twist,
@@ -69,7 +73,6 @@ COMMAND_QOS = INPUT_QOS
 EPISODE_QOS = QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE,
                          durability=DurabilityPolicy.TRANSIENT_LOCAL)
 _PENDING = 1000  # inputs kept while waiting for their episode's START (40 s at 25 Hz)
-T = TypeVar("T")
 
 
 class Role(enum.Enum):
@@ -118,6 +121,7 @@ class ControllerNode(Node):
         self._pending: deque[Inputs] = deque(maxlen=_PENDING)
         self._acted_ns: int | None = None  # Inputs.oldest_ns of the last step driven
         self._stopped = False  # the last command sent was a stop for lack of inputs
+        self._moving = False  # the last command sent was not a stop
 
         self._cmd_type = TwistStamped if self.stamped_cmd else Twist
         self.cmd_publisher = self.create_publisher(self._cmd_type, "cmd_vel", COMMAND_QOS)
@@ -160,10 +164,25 @@ class ControllerNode(Node):
     def _on_ball(self, data: bytes) -> None:
         self._take(self.sync.add_ball, ball_from_data(data))
 
-    def _take(self, add: Callable[[T], Inputs | None], item: T) -> None:
-        inputs = self._paired(add, item)
+    def _take(self, add: Callable[..., Inputs | None], item: BallPose | OdometryReading) -> None:
+        inputs = self._paired(add, item, self._received_ns(item.stamp_ns))
         if inputs is not None:
             self._on_inputs(inputs)
+
+    def _received_ns(self, stamp_ns: int) -> int | None:
+        """When a message arrived, on the wall clock, for its freshness: a stamp from the future
+        (a sender's clock that is off) must not hold the last command beyond input_timeout.
+        None on sim time, where the clock comes from the simulator on a topic of its own and
+        may legitimately lag the stamps it sends (a reset gap)."""
+        clock = self.get_clock()
+        if isinstance(clock, ROSClock) and clock.ros_time_is_active:
+            return None
+        now_ns = clock.now().nanoseconds
+        if stamp_ns - now_ns > self.input_timeout_ns:
+            self.get_logger().warning(
+                f"an input is stamped {(stamp_ns - now_ns) / 1e9:.3f} s ahead of this node's "
+                "clock: judging its age by its arrival", throttle_duration_sec=5.0)
+        return now_ns
 
     def _paired(self, pairing: Callable[..., Inputs | None], *args: object) -> Inputs | None:
         """The inputs pairing(*args) completes, if any; None, and an error logged, for a ball in
@@ -221,6 +240,7 @@ class ControllerNode(Node):
         else:
             set_twist(self._cmd, command)
         self.cmd_publisher.publish(self._cmd)
+        self._moving = command != STOP
 
     # Episodes -----------------------------------------------------------------------------
 
@@ -232,6 +252,8 @@ class ControllerNode(Node):
         return Role.IDLE
 
     def _on_episode(self, msg: EpisodeEvent) -> None:
+        if not self.follow_episodes:
+            return  # it drives whenever enabled; an episode's START must not reset it mid-drive
         if msg.event == EpisodeEvent.START:
             episode = Episode(msg.episode_id, msg.phase, self.role_of(msg.phase),
                               to_ns(msg.start_stamp))
@@ -248,6 +270,11 @@ class ControllerNode(Node):
             self.episode.end_ns = to_ns(msg.end_stamp)
             self.episode.outcome = msg.outcome
             self.episode.steps = msg.steps
+            if self._moving:
+                # Stamped as the episode's last state, which no command answers: a stop stamped
+                # with the node's clock, when that lags, would count as the last step's command
+                # (a recorded demonstration's, demonstration.py).
+                self._withdraw(self.episode.end_ns)
             self.on_episode_end(self.episode)
 
     def _active_role(self) -> Role | None:
@@ -275,9 +302,14 @@ class ControllerNode(Node):
             inputs = self._paired(self.sync.latest)
             if inputs is not None:
                 self._on_inputs(inputs)
-        begun = self.episode is None or self.episode.begun  # (None: not following episodes)
-        if role is Role.DRIVE and begun and self._stale(self._acted_ns):
-            self._stop_stale(self.get_clock().now().nanoseconds)
+        now_ns = self.get_clock().now().nanoseconds
+        if role is Role.DRIVE and (not self.follow_episodes or self.episode.begun):
+            if self._stale(self._acted_ns):
+                self._stop_stale(now_ns)
+        elif self._moving:
+            # A command of ours is in force while we no longer drive (an END that never came,
+            # a START without the END of the episode before, a record phase).
+            self._withdraw(now_ns)
 
     def _stale(self, inputs_ns: int | None) -> bool:
         """Inputs of this stamp (None: none yet) are too old to drive on. Judged by the steps
@@ -289,6 +321,13 @@ class ControllerNode(Node):
         if not self._stopped:
             self.get_logger().warning("inputs are stale: stopping the robot")
         self._stopped = True
+        self.controller.interrupt()
+        self.send(STOP, stamp_ns)
+
+    def _withdraw(self, stamp_ns: int) -> None:
+        """Stop the robot on leaving an episode the node drove: its last command must not stay
+        in force (a base driver holds it until its own timeout)."""
+        self.get_logger().info("no longer driving: stopping the robot")
         self.controller.interrupt()
         self.send(STOP, stamp_ns)
 

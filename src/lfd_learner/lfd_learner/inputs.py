@@ -28,7 +28,10 @@ class Inputs:
     robot: Pose2D
     ball_x: float
     ball_y: float
-    oldest_ns: int  # stamp of the older of the odometry and the ball pose: how fresh the step is
+    # How fresh the step is: the older of the odometry's and the ball pose's times, each its
+    # stamp, or its arrival where that came first (a stamp from the future must not make a step
+    # look fresh).
+    oldest_ns: int
 
 
 @dataclass(frozen=True)
@@ -51,8 +54,9 @@ class FrameError(ValueError):
     """The ball pose is in a frame that is neither the odometry's nor the robot's."""
 
 
-def pair(odometry: Odometry, ball: BallPose) -> Inputs:
-    """The inputs of one step.
+def pair(odometry: Odometry, ball: BallPose, odometry_ns: int | None = None,
+         ball_ns: int | None = None) -> Inputs:
+    """The inputs of one step; odometry_ns and ball_ns, where given, are when each arrived.
 
     Raises:
         FrameError: the ball's frame is neither odometry.frame_id nor odometry.child_frame_id.
@@ -65,28 +69,33 @@ def pair(odometry: Odometry, ball: BallPose) -> Inputs:
         raise FrameError(
             f"ball pose is in frame {ball.frame_id!r}; expected the odometry frame "
             f"{odometry.frame_id!r} or the robot frame {odometry.child_frame_id!r}")
-    return Inputs(odometry.stamp_ns, odometry.pose, x, y, min(odometry.stamp_ns, ball.stamp_ns))
+    times = [odometry.stamp_ns, ball.stamp_ns] + [t for t in (odometry_ns, ball_ns) if t is not None]
+    return Inputs(odometry.stamp_ns, odometry.pose, x, y, min(times))
 
 
 _UNPAIRED = 64  # exact mode: unpaired messages kept per input
 
 
 class InputSync:
-    """Collects odometry and ball poses as they arrive, and hands out complete steps."""
+    """Collects odometry and ball poses as they arrive, and hands out complete steps.
+
+    received_ns, where the caller gives it, is when a message arrived on a clock of the stamps'
+    kind (the node's wall clock): a stamp later than that counts as its arrival in the step's
+    freshness (Inputs.oldest_ns)."""
 
     def __init__(self, exact: bool) -> None:
         self.exact = exact
-        self._odometry: dict[int, Odometry] = {}
-        self._balls: dict[int, BallPose] = {}
+        self._odometry: dict[int, tuple[Odometry, int | None]] = {}
+        self._balls: dict[int, tuple[BallPose, int | None]] = {}
         self._last_ns = -1  # stamp of the last step handed out
 
-    def add_odometry(self, odometry: Odometry) -> Inputs | None:
+    def add_odometry(self, odometry: Odometry, received_ns: int | None = None) -> Inputs | None:
         """Keep it; in exact mode, the step it completes, if any."""
-        return self._keep(self._odometry, odometry.stamp_ns, odometry)
+        return self._keep(self._odometry, odometry.stamp_ns, (odometry, received_ns))
 
-    def add_ball(self, ball: BallPose) -> Inputs | None:
+    def add_ball(self, ball: BallPose, received_ns: int | None = None) -> Inputs | None:
         """Keep it; in exact mode, the step it completes, if any."""
-        return self._keep(self._balls, ball.stamp_ns, ball)
+        return self._keep(self._balls, ball.stamp_ns, (ball, received_ns))
 
     def latest(self) -> Inputs | None:
         """The newest odometry with the newest ball pose (None until both arrived, and until
@@ -101,9 +110,13 @@ class InputSync:
         if stamp_ns <= self._last_ns:
             return None
         self._last_ns = stamp_ns
-        return pair(self._odometry[stamp_ns], self._balls[max(self._balls)])
+        return self._pair(self._odometry[stamp_ns], self._balls[max(self._balls)])
 
-    def _keep(self, store: dict, stamp_ns: int, item: Odometry | BallPose) -> Inputs | None:
+    @staticmethod
+    def _pair(odometry: tuple[Odometry, int | None], ball: tuple[BallPose, int | None]) -> Inputs:
+        return pair(odometry[0], ball[0], odometry[1], ball[1])
+
+    def _keep(self, store: dict, stamp_ns: int, item: tuple) -> Inputs | None:
         if not self.exact:
             if not store or stamp_ns >= max(store):
                 store.clear()
@@ -121,4 +134,4 @@ class InputSync:
         for pending in (self._odometry, self._balls):
             for stamp in [s for s in pending if s <= stamp_ns]:
                 del pending[stamp]
-        return pair(odometry, ball)
+        return self._pair(odometry, ball)

@@ -145,11 +145,12 @@ class SimulatorNode(Node):
     # Commands -----------------------------------------------------------------------------
 
     def _on_command(self, data: bytes) -> None:
-        if self.episode is None:
-            self.get_logger().warning("no episode is running: command ignored (call ~/reset)",
-                                      throttle_duration_sec=5.0)
-            return
         stamp_ns, command = command_from_data(data, self.stamped_cmd)
+        if self.episode is None:
+            if command != STOP:  # a driver's stop at an episode's end is what it should send
+                self.get_logger().warning("no episode is running: command ignored (call ~/reset)",
+                                          throttle_duration_sec=5.0)
+            return
         if self.lockstep:
             if self.stamped_cmd and stamp_ns != self._stamp_ns:
                 return  # a command for another step than the current one
