@@ -131,3 +131,13 @@ auto_critic:
     # The caller gives up on an initial condition after this many repeats (section 6.4: the
     # teacher asked for 2.61 on average).
     max_repeats: 5
+
+# The oracle of the critique study (lfd_sim/oracle.py): an interception controller that knows
+# the ball's true position and velocity, reported only as the headroom above the teacher. No
+# node has this name: `experiment compare` reads the section from this file. Its two gains were
+# chosen on the stored I_train (seed 2007), never on I_test: of k_turn 1.5-20 and turn_in_place
+# 0.4-3.2, k_turn 3-4 with any turn_in_place from 1.2 intercepted most (121 of 127).
+oracle:
+  ros__parameters:
+    k_turn: 4.0         # rad/s per rad of heading error to the predicted interception point
+    turn_in_place: 1.57 # rad: beyond this heading error, turn without driving

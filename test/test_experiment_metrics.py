@@ -194,12 +194,17 @@ def test_a_sweep_gives_the_mean_and_spread_of_its_seeds_runs(tmp_path: Path) -> 
     assert cli.main(["sweep", "--seeds", "1", "2", "--conditions", "4", "--runs", str(tmp_path),
                      "--name", "sweep"]) == 0
     sweep = json.loads((tmp_path / "sweep" / "sweep.json").read_text())
-    runs = [json.loads((tmp_path / "sweep" / f"seed-{seed}" / "report.json").read_text())["results"]
-            for seed in (1, 2)]
-    for key, figure in sweep["figures"].items():
+    runs = [json.loads((tmp_path / "sweep" / "paper/default" / f"seed-{seed}" / "report.json").read_text())
+            ["results"] for seed in (1, 2)]
+    assert (sweep["method"], sweep["teacher"]) == ("paper", "default")
+    tables = [key for key in sweep["figures"] if key.count(".") == 2]
+    assert len(tables) == 20
+    for key in tables:
         table, name, column = key.split(".")
         values = [r["sets"][name][table][column] for r in runs]
+        figure = sweep["figures"][key]
+        assert figure["values"] == {"1": values[0], "2": values[1]} or math.isnan(values[0] + values[1])
         assert figure["mean"] == pytest.approx(statistics.fmean(values), nan_ok=True)
-        assert figure["std"] == pytest.approx(statistics.pstdev(values), nan_ok=True)
+        assert figure["sd"] == pytest.approx(statistics.stdev(values), nan_ok=True)
     assert sweep["targets_met"] == {target: sum(r["targets"][target] for r in runs)
                                     for target in runs[0]["targets"]}

@@ -1,15 +1,22 @@
-"""`experiment`: the paper's experiment end to end.
+"""`experiment`: the paper's experiment end to end, and the critique study around it.
 
-    experiment run [--mode ros|headless] [--name NAME] [--seed N] [--conditions N]
+    experiment run [--mode ros|headless] [--method NAME] [--teacher NAME] [--seed N] [--conditions N]
         The protocol (protocol.py) through the ROS graph in lockstep, everything recorded to
-        MCAP (ros, the default), or with the same modules and no transport (headless).
+        MCAP (ros, the default), or with the same modules and no transport (headless), for one
+        method and teacher profile (methods.py; default: the paper's method, the default teacher).
         Results in runs/<name>/ (run_directory.py); runs/latest points at the newest.
-    experiment sweep --seeds 1 2 3 [--conditions N]
-        Headless runs over several seeds (each seed draws its own condition sets and round
-        order); mean and standard deviation of the figures.
+    experiment compare --seeds 1 2 3 [--methods NAME ...] [--teachers NAME ...] [--jobs N]
+                       [--scheduler tcp://host:port]
+        Every (method, teacher, seed) headless, in parallel (pool.py), and the oracle on every
+        seed's sets: compare.json, compare.md and plots (comparison.py); each run in
+        runs/<name>/<method>/<teacher>/seed-<n>/.
+    experiment sweep --seeds 1 2 3 [--method NAME] [--teacher NAME] [--jobs N] [--scheduler ...]
+        One configuration headless over several seeds (each seed draws its own condition sets
+        and round order), on the same pool: sweep.json and sweep.md.
     experiment report RUN [--bag BAG]
         The figures again, from the run's episodes.jsonl or from the episode events in a bag.
 
+A bad method, teacher, --jobs or scheduler is refused with one line before any run starts.
 Ctrl-C stops a run between episodes and keeps what was done (episodes.jsonl, the bag).
 """
 
@@ -17,185 +24,206 @@ from __future__ import annotations
 
 import argparse
 import json
-import math
+import os
+import shlex
 import signal
-import statistics
 import sys
+import tempfile
 import time
 from collections.abc import Sequence
 from pathlib import Path
 
-from lfd_critic.auto_critic import AutoCritic, AutoCriticConfig
-from lfd_critic.episode import EpisodeRecord
+from lfd_critic.auto_critic import AutoCriticConfig
 from lfd_learner.atomic_file import write_atomically
-from lfd_learner.memory_file import save_memory
 from lfd_learner.messages import to_ns
+from lfd_sim.oracle import OracleConfig
 from lfd_sim.parameter_file import node_parameters
-from lfd_sim.world import InitialCondition, WorldConfig
+from tqdm import tqdm
 
-from lfd_experiment.examples import draw_examples
+from lfd_experiment.comparison import ConfigurationFigures, sweep_markdown, write_comparison
 from lfd_experiment.headless import HeadlessGraph
-from lfd_experiment.metrics import EpisodeSummary, IncompleteRun, Results, summarize
-from lfd_experiment.protocol import ProtocolConfig, run_protocol, summary
-from lfd_experiment.report import write_report
-from lfd_experiment.run_directory import EpisodeLog, new_run_directory, read_episode_log, write_parameters
+from lfd_experiment.methods import Configuration, ConfigurationError, configuration, load_named, pick
+from lfd_experiment.metrics import EpisodeSummary, summarize
+from lfd_experiment.pool import Pool, PoolError
+from lfd_experiment.protocol import ProtocolConfig
+from lfd_experiment.run import RunResult, RunSpec, oracle_task, run_once, run_parameters, run_task
+from lfd_experiment.run_directory import new_run_directory, read_episode_log
 from lfd_msgs.msg import EpisodeEvent
-from lfd_sim import initial_conditions
 
 
-class ProgressBar:
-    """One line on a terminal, a line every 10 % elsewhere (CI logs)."""
+def progress_bar(total: int, unit: str) -> tqdm:
+    """The one progress bar of a command: redrawn on a terminal, a line now and then elsewhere."""
+    tty = sys.stderr.isatty()
+    return tqdm(total=total, unit=unit, file=sys.stderr, mininterval=0.2 if tty else 30.0,
+                dynamic_ncols=tty, ascii=not tty)
 
-    def __init__(self, stream=sys.stderr) -> None:
-        self.stream = stream
-        self.start = time.monotonic()
-        self.tty = stream.isatty()
-        self._printed = -1
+
+class EpisodeBar:
+    """protocol.Progress on the bar: the total grows with the repeats critique asks for."""
+
+    def __init__(self) -> None:
+        self.bar = progress_bar(0, "episode")
 
     def __call__(self, done: int, total: int, what: str) -> None:
-        elapsed = time.monotonic() - self.start
-        fraction = done / total
-        eta = elapsed / fraction - elapsed if fraction else math.nan
-        bar = "#" * int(30 * fraction)
-        line = f"[{bar:<30}] {done}/{total} episodes, {elapsed:.0f} s, {eta:.0f} s left: {what}"
-        if self.tty:
-            self.stream.write("\r" + line[:120].ljust(120))
-            if done == total:
-                self.stream.write("\n")
-        elif int(10 * fraction) > self._printed:
-            self._printed = int(10 * fraction)
-            self.stream.write(line + "\n")
-        self.stream.flush()
+        self.bar.total = total
+        self.bar.set_postfix_str(what, refresh=False)
+        self.bar.update(done - self.bar.n)
+
+    def close(self) -> None:
+        self.bar.close()
 
 
-def condition_sets(args: argparse.Namespace, world: WorldConfig,
-                   directory: Path) -> dict[str, list[InitialCondition]]:
-    """The sets the run uses, written into its directory (the simulator node reads them there)."""
-    target = directory / "initial_conditions.csv"
-    if args.seed is None:
-        text = args.initial_conditions.read_text()
-    else:
-        sets = initial_conditions.generate(world, args.seed)
-        text = initial_conditions.to_csv(sets, f"Generated for this run with seed {args.seed}")
-    target.write_text(text)
-    sets = initial_conditions.load(target)
-    if args.conditions:
-        sets = {name: conditions[: args.conditions] for name, conditions in sets.items()}
-    return sets
+def configurations(args: argparse.Namespace, methods: list[str], teachers: list[str]) -> list[Configuration]:
+    """The configurations asked for, each checked against the parameter file and built once
+    headless (so that a bad value shows before any run).
+
+    Raises:
+        ConfigurationError: an unknown name, a parameter that does not exist, a bad value.
+    """
+    named_methods = load_named(args.methods_file, "method")
+    named_teachers = load_named(args.teachers_file, "teacher")
+    chosen = [configuration(args.parameters, method, teacher)
+              for method in pick(named_methods, methods, "method", args.methods_file)
+              for teacher in pick(named_teachers, teachers, "teacher", args.teachers_file)]
+    with tempfile.TemporaryDirectory(prefix="lfd-check-") as directory:
+        for c in chosen:
+            try:
+                parameters = run_parameters(spec(args, c), Path(directory))
+                HeadlessGraph(parameters)
+                AutoCriticConfig.from_parameters(node_parameters(parameters, "auto_critic"))
+                OracleConfig.from_parameters(node_parameters(parameters, "oracle"))
+            except (ValueError, KeyError, TypeError) as error:
+                raise ConfigurationError(f"configuration {c.key}: {error}") from None
+    return chosen
 
 
-def run_parameters(args: argparse.Namespace, directory: Path) -> Path:
-    """The run's parameter file: config/lfd.yaml with the run's files, lockstep and sim time."""
-    path = directory / "parameters.yaml"
-    sim_time = {"use_sim_time": True}
-    write_parameters(args.parameters, path, {
-        "/**": {"stamped_cmd": True},
-        "simulator": {"clock_mode": "lockstep",
-                      "initial_conditions": str(directory / "initial_conditions.csv")},
-        "teacher": sim_time,
-        "learner": {**sim_time, "memory_file": str(directory / "memory.npz")},
-        "critic": {**sim_time, "critique_log": str(directory / "critiques.jsonl")},
-        "recorder": sim_time,
-    })
-    return path
-
-
-def run_once(args: argparse.Namespace, directory: Path, progress: ProgressBar | None) -> Results | None:
-    parameters = run_parameters(args, directory)
-    world = WorldConfig.from_parameters(node_parameters(parameters, "simulator"))
-    sets = condition_sets(args, world, directory)
-    critic = AutoCritic(AutoCriticConfig.from_parameters(node_parameters(parameters, "auto_critic")), world)
-    config = ProtocolConfig(seed=args.seed if args.seed is not None else ProtocolConfig.seed)
-    log = EpisodeLog(directory / "episodes.jsonl")
-    episodes: list[EpisodeSummary] = []
-    records: dict[int, EpisodeRecord] = {}  # the critique executions, for the Fig. 6 examples
-
-    def on_episode(record: EpisodeRecord) -> None:
-        episodes.append(summary(record))
-        log.append(episodes[-1])
-        if record.phase == "critique":
-            records[record.episode_id] = record
-
-    if args.mode == "ros":
-        from lfd_experiment.ros_graph import RosGraph
-
-        graph = RosGraph(directory, parameters, record=not args.no_bag)
-    else:
-        graph = HeadlessGraph(parameters)
-    started = time.monotonic()
-    interrupted = False
-    try:
-        run_protocol(graph, sets, critic, config, progress, on_episode)
-    except KeyboardInterrupt:
-        interrupted = True
-        print("\ninterrupted: keeping what was done", file=sys.stderr)
-    finally:
-        log.close()
-        if args.mode == "ros":
-            graph.close()
-        else:
-            save_memory(graph.memory, directory / "memory.npz")
-    wall = time.monotonic() - started
-    run_info = {"name": directory.name, "mode": args.mode, "seed": config.seed,
-                "conditions": {name: len(sets[name]) for name in sets}, "episodes": len(episodes),
-                "wall_time_s": round(wall, 1), "interrupted": interrupted}
-    try:
-        results = summarize(episodes, config.test_every)
-    except IncompleteRun as error:
-        write_atomically(directory / "report.md", f"# Run {directory.name}: incomplete\n\n{error}\n\n"
-                         f"{len(episodes)} episodes ran; they are in episodes.jsonl.\n")
-        return None
-    draw_examples(episodes, records, critic, directory / "examples")
-    write_report(directory, results, run_info)
-    return results
+def spec(args: argparse.Namespace, c: Configuration, seed: int | None = None) -> RunSpec:
+    return RunSpec(args.parameters, c, args.initial_conditions, seed if seed is not None else args.seed,
+                   args.conditions, args.mode, not args.no_bag)
 
 
 def command_run(args: argparse.Namespace) -> int:
+    (chosen,) = configurations(args, [args.method], [args.teacher])
     directory = new_run_directory(args.runs, args.name, args.mode)
-    results = run_once(args, directory, ProgressBar())
+    bar = EpisodeBar()
+    try:
+        outcome = run_once(spec(args, chosen), directory, bar)
+    finally:
+        bar.close()
     print(f"{directory}/report.md")
-    if results is None:
+    if outcome is None:
         return 1
-    for name, figures in results.sets.items():
+    for name, figures in outcome.results.sets.items():
         print(f"{name}: success initial {figures.success['initial']:.1f} %, final "
               f"{figures.success['final']:.1f} %, teacher {figures.success['teacher']:.1f} %")
     return 0
 
 
+def check_seeds(seeds: list[int]) -> None:
+    repeated = sorted({seed for seed in seeds if seeds.count(seed) > 1})
+    if repeated:
+        raise ConfigurationError(f"seed {repeated[0]} is given twice")
+
+
+def run_study(args: argparse.Namespace, chosen: list[Configuration], pool: Pool, directory: Path,
+              oracle: bool) -> tuple[dict[str, dict[int, RunResult]], dict[str, dict[int, float]],
+                                     dict[str, str], float]:
+    """Every configuration on every seed (and the oracle on every seed's sets) over the pool:
+    the results by configuration and seed, the oracle's success by set and seed, the failures
+    (run key: reason), and the runs' own times added up."""
+    calls = {f"{c.key}/seed-{seed}": (run_task, (spec(args, c, seed), directory / c.key / f"seed-{seed}"))
+             for c in chosen for seed in args.seeds}
+    if oracle:
+        calls |= {f"oracle/seed-{seed}": (oracle_task, (spec(args, chosen[0], seed),
+                                                        directory / "oracle" / f"seed-{seed}"))
+                  for seed in args.seeds}
+    results: dict[str, dict[int, RunResult]] = {c.key: {} for c in chosen}
+    oracle_results: dict[str, dict[int, float]] = {"critiq": {}, "test": {}}
+    failures: dict[str, str] = {}
+    runs_time = 0.0
+    bar = progress_bar(len(calls), "run")
+    try:
+        for key, outcome, seconds in pool.run(calls):
+            bar.update()
+            runs_time += seconds
+            group, seed = key.rsplit("/seed-", 1)
+            if isinstance(outcome, BaseException):
+                failures[key] = f"{type(outcome).__name__}: {outcome}"
+                bar.write(f"{key} failed: {failures[key]}")
+            elif group == "oracle":
+                for name, rate in outcome.items():
+                    oracle_results[name][int(seed)] = rate
+            else:
+                results[group][int(seed)] = outcome
+            bar.set_postfix_str(f"{len(failures)} failed" if failures else key, refresh=False)
+    except KeyboardInterrupt:
+        bar.write("interrupted: the report has the runs that finished")
+    finally:
+        bar.close()
+    for key in calls:
+        group, seed = key.rsplit("/seed-", 1)
+        finished = int(seed) in (oracle_results["test"] if group == "oracle" else results[group])
+        if not finished and key not in failures:
+            failures[key] = "not run: interrupted"
+    return results, oracle_results, dict(sorted(failures.items())), runs_time
+
+
+def open_pool(args: argparse.Namespace) -> Pool:
+    return Pool(args.jobs, args.scheduler, preload=("lfd_experiment.run",))
+
+
+def command_compare(args: argparse.Namespace) -> int:
+    check_seeds(args.seeds)
+    chosen = configurations(args, args.methods or list(load_named(args.methods_file, "method")),
+                            args.teachers or list(load_named(args.teachers_file, "teacher")))
+    with open_pool(args) as pool:
+        directory = new_run_directory(args.runs, args.name, "compare")
+        started = time.monotonic()
+        results, oracle, failures, runs_time = run_study(args, chosen, pool, directory, oracle=True)
+        wall = time.monotonic() - started
+        where = pool.where
+    figures = [ConfigurationFigures.of(c.key, results[c.key]) for c in chosen if results[c.key]]
+    methods = load_named(args.methods_file, "method")
+    teachers = load_named(args.teachers_file, "teacher")
+    about = {"method": {c.method: methods[c.method].about for c in chosen},
+             "teacher profile": {c.teacher: teachers[c.teacher].about for c in chosen}}
+    info = {"name": directory.name, "command": "experiment " + shlex.join(args.argv), "seeds": args.seeds,
+            "conditions": args.conditions or "all", "where": where, "runs": len(chosen) * len(args.seeds),
+            "wall_time_s": round(wall, 1), "runs_time_s": round(runs_time, 1),
+            "speedup": round(runs_time / wall, 2) if wall > 0 else None}
+    write_comparison(directory, figures, oracle, info, about, failures)
+    print(f"{directory}/compare.md")
+    print(f"{info['runs']} runs in {wall:.0f} s on {where}; their own times add up to {runs_time:.0f} s"
+          + (f"; {len(failures)} failed" if failures else ""))
+    return 1 if failures else 0
+
+
 def command_sweep(args: argparse.Namespace) -> int:
-    directory = new_run_directory(args.runs, args.name, "sweep")
-    per_seed = {}
-    for seed in args.seeds:
-        run_args = argparse.Namespace(**{**vars(args), "seed": seed, "mode": "headless"})
-        seed_directory = directory / f"seed-{seed}"
-        seed_directory.mkdir()
-        results = run_once(run_args, seed_directory, None)
-        if results is None:
-            print(f"{seed_directory}: the run did not finish; no sweep figures", file=sys.stderr)
-            return 1
-        per_seed[seed] = results
-        print(f"seed {seed}: done", file=sys.stderr)
-    figures = {}
-    columns = {"success": ("initial", "final", "teacher"), "improvement": ("over_self", "over_teacher"),
-               "length": ("initial", "final", "teacher"), "length_reduction": ("over_self", "over_teacher")}
-    for name in ("critiq", "test"):
-        for table, names in columns.items():
-            for column in names:
-                values = [getattr(r.sets[name], table)[column] for r in per_seed.values()]
-                figures[f"{table}.{name}.{column}"] = (statistics.fmean(values), statistics.pstdev(values))
-    met = {target: sum(r.targets()[target] for r in per_seed.values())
-           for target in next(iter(per_seed.values())).targets()}
-    lines = [f"# Sweep over seeds {', '.join(map(str, args.seeds))} (headless)", "",
-             "| figure | mean | std |", "|---|---|---|"]
-    lines += [f"| {key} | {mean:.2f} | {std:.2f} |" for key, (mean, std) in figures.items()]
-    lines += ["", "Targets on I_test, met in how many seeds:", ""]
-    lines += [f"- {target}: {count} of {len(per_seed)}" for target, count in met.items()]
-    write_atomically(directory / "sweep.md", "\n".join(lines) + "\n")
-    write_atomically(directory / "sweep.json", json.dumps(
-        {"seeds": args.seeds, "figures": {k: {"mean": m, "std": s} for k, (m, s) in figures.items()},
-         "targets_met": met}, indent=2))
+    check_seeds(args.seeds)
+    chosen = configurations(args, [args.method], [args.teacher])
+    with open_pool(args) as pool:
+        directory = new_run_directory(args.runs, args.name, "sweep")
+        results, _, failures, _ = run_study(args, chosen, pool, directory, oracle=False)
+    for key, reason in failures.items():
+        print(f"{directory / key}: {reason}", file=sys.stderr)
+    if failures:
+        print("the sweep did not finish: no sweep figures", file=sys.stderr)
+        return 1
+    per_seed = results[chosen[0].key]
+    figures = ConfigurationFigures.of(chosen[0].key, per_seed)
+    targets = next(iter(per_seed.values())).results.targets()
+    document = {"seeds": args.seeds, "method": args.method, "teacher": args.teacher,
+                "figures": {name: {"mean": figures.spread(name).mean, "sd": figures.spread(name).sd,
+                                   "n": figures.spread(name).n,
+                                   "values": {str(s): v for s, v in figures.values[name].items()}}
+                            for name in figures.values},
+                "targets_met": {target: sum(r.results.targets()[target] for r in per_seed.values())
+                                for target in targets}}
+    write_atomically(directory / "sweep.json", json.dumps(document, indent=2))
+    text = sweep_markdown(document, args.seeds)
+    write_atomically(directory / "sweep.md", text)
     print(f"{directory}/sweep.md")
-    print("\n".join(lines))
+    print(text)
     return 0
 
 
@@ -220,6 +248,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     # A shell starts background jobs with SIGINT ignored, and Python leaves it so: Ctrl-C, or
     # `kill -INT`, must stop a run wherever it was started.
     signal.signal(signal.SIGINT, signal.default_int_handler)
+    argv = list(sys.argv[1:] if argv is None else argv)
     common = argparse.ArgumentParser(add_help=False)
     common.add_argument("--runs", type=Path, default=Path("runs"), help="where runs are kept")
     common.add_argument("--parameters", type=Path, default=Path("config/lfd.yaml"))
@@ -227,22 +256,41 @@ def main(argv: Sequence[str] | None = None) -> int:
     common.add_argument("--conditions", type=int, default=0,
                         help="use only the first N conditions of each set (a short run)")
     common.add_argument("--name", help="run name (default: date, time and mode)")
+    common.add_argument("--methods-file", type=Path, default=Path("config/methods.yaml"))
+    common.add_argument("--teachers-file", type=Path, default=Path("config/teachers.yaml"))
+    one = argparse.ArgumentParser(add_help=False)
+    one.add_argument("--method", default="paper", help="the method (config/methods.yaml)")
+    one.add_argument("--teacher", default="default", help="the teacher profile (config/teachers.yaml)")
+    many = argparse.ArgumentParser(add_help=False)
+    many.add_argument("--seeds", type=int, nargs="+", required=True)
+    many.add_argument("--jobs", type=int, default=os.cpu_count() or 1,
+                      help="runs at once on this machine (default: its cores)")
+    many.add_argument("--scheduler", help="run on this Dask scheduler (tcp://host:port) instead")
     parser = argparse.ArgumentParser(prog="experiment", description=__doc__.split("\n\n")[0])
     commands = parser.add_subparsers(dest="command", required=True)
-    run = commands.add_parser("run", parents=[common], help="one run of the protocol")
+    run = commands.add_parser("run", parents=[common, one], help="one run of the protocol")
     run.add_argument("--mode", choices=("ros", "headless"), default="ros")
     run.add_argument("--seed", type=int, help="draw new condition sets and round order with this seed")
     run.add_argument("--no-bag", action="store_true", help="ros mode: do not record")
     run.set_defaults(handler=command_run)
-    sweep = commands.add_parser("sweep", parents=[common], help="headless runs over seeds")
-    sweep.add_argument("--seeds", type=int, nargs="+", required=True)
-    sweep.set_defaults(handler=command_sweep, no_bag=True)
+    sweep = commands.add_parser("sweep", parents=[common, one, many], help="headless runs over seeds")
+    sweep.set_defaults(handler=command_sweep, no_bag=True, mode="headless", seed=None)
+    compare = commands.add_parser("compare", parents=[common, many],
+                                  help="methods and teachers side by side over seeds, headless")
+    compare.add_argument("--methods", nargs="+", help="default: every method of the methods file")
+    compare.add_argument("--teachers", nargs="+", help="default: every teacher profile")
+    compare.set_defaults(handler=command_compare, no_bag=True, mode="headless", seed=None)
     report = commands.add_parser("report", help="the figures of a run, again")
     report.add_argument("run", type=Path, help="the run's directory")
     report.add_argument("--bag", type=Path, help="read the episodes from this bag instead")
     report.set_defaults(handler=command_report)
     args = parser.parse_args(argv)
-    return args.handler(args)
+    args.argv = argv
+    try:
+        return args.handler(args)
+    except (ConfigurationError, PoolError) as error:
+        print(f"experiment: {error}", file=sys.stderr)
+        return 2
 
 
 if __name__ == "__main__":

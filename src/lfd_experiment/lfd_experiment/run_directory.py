@@ -38,12 +38,15 @@ def new_run_directory(runs: Path, name: str | None, mode: str) -> Path:
     return directory
 
 
-def write_parameters(source: Path, target: Path, overrides: dict[str, dict[str, Any]]) -> None:
-    """The parameter file of a run: source with the run's values of some parameters."""
+def write_parameters(source: Path, target: Path, overrides: dict[str, dict[str, Any]],
+                     what: str = "") -> None:
+    """The parameter file of a run: source with the run's values of some parameters (what: the
+    configuration they come from, for the file's header)."""
     document = yaml.safe_load(source.read_text())
     for node, parameters in overrides.items():
         document.setdefault(node, {}).setdefault("ros__parameters", {}).update(parameters)
-    text = f"# Generated from {source} for this run; the nodes and the headless run read it.\n"
+    text = (f"# Generated from {source} for this run{f' ({what})' if what else ''}; the nodes and "
+            "the headless run read it.\n")
     target.write_text(text + yaml.safe_dump(document, sort_keys=False))
 
 
