@@ -79,6 +79,11 @@ learner:
     # s of wall time to wait, after a demonstration's end, for commands still under way;
     # with stamped commands the demonstration is complete as soon as every step has its own.
     demonstration_grace: 1.0
+    # A person reacts late: the steps of a demonstration before its first non-zero command
+    # (the robot at rest while the ball moves) are left out, or they teach the learner to stay
+    # at rest. Not in the paper, whose teacher the simulator started; the rule-based teacher
+    # commands from its first step, so its demonstrations are unchanged.
+    demonstration_from_first_command: true
 
 critic:
   ros__parameters:

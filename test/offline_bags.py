@@ -32,18 +32,19 @@ from lfd_learner.messages import (
 from nav_msgs.msg import Odometry
 from rclpy.serialization import serialize_message
 
-from lfd_msgs.msg import Critique, EpisodeEvent, MemoryStatus
+from lfd_msgs.msg import Critique, DemonstrationEvent, EpisodeEvent, MemoryStatus
 
 DT_NS = 40_000_000  # config/lfd.yaml: control_rate 25 Hz
 _TYPES = {
     "/odom": "nav_msgs/msg/Odometry",
     "/ball": "geometry_msgs/msg/PoseStamped",
     "/lfd/episode": "lfd_msgs/msg/EpisodeEvent",
+    "/lfd/demonstration": "lfd_msgs/msg/DemonstrationEvent",
     "/lfd/decision": "lfd_msgs/msg/Decision",
     "/lfd/critique": "lfd_msgs/msg/Critique",
     "/lfd/memory": "lfd_msgs/msg/MemoryStatus",
 }
-_LATCHED = ("/lfd/episode", "/lfd/critique", "/lfd/memory")
+_LATCHED = ("/lfd/episode", "/lfd/demonstration", "/lfd/critique", "/lfd/memory")
 
 
 @dataclass(frozen=True)
@@ -174,6 +175,16 @@ class TestBag:
                            start_stamp=to_time(start_ns), end_stamp=to_time(end_ns), steps=steps)
         at = (end_ns if event == EpisodeEvent.END else start_ns) + 500_000
         self.write("/lfd/episode", msg, at if log_ns is None else log_ns)
+
+    def mark(self, event: int, demonstration_id: int, start_ns: int, end_ns: int = 0,
+             datapoints: int = 0) -> None:
+        """A demonstration's START or STOP mark, as the learner publishes it (the STOP once the
+        demonstration is in its memory, after its last step)."""
+        msg = DemonstrationEvent(event=event, demonstration_id=demonstration_id,
+                                 start_stamp=to_time(start_ns), end_stamp=to_time(end_ns),
+                                 datapoints=datapoints, reason="stopped")
+        at = (end_ns + 50_000_000 if event == DemonstrationEvent.STOP else start_ns) + 700_000
+        self.write("/lfd/demonstration", msg, at)
 
     def decision(self, step: Step, episode_id: int, revision: int) -> None:
         self.write("/lfd/decision", decision_msg(step, episode_id, revision), step.stamp_ns + 3_000_000)

@@ -188,6 +188,24 @@ def test_killed_recorder_leaves_a_bag_both_readers_open(
     assert stamps == list(range(300))
 
 
+def test_recorder_resolves_relative_names_and_warns_of_topics_that_never_appear(
+    graph: Graph, node_processes: list, tmp_path: Path
+) -> None:
+    """`topics:=[test/odom, odometry]` as `ros2 bag record` takes it: test/odom is /test/odom in
+    the root namespace; odometry (a typo) never appears, which the log says, with what there is."""
+    bag = tmp_path / "bag"
+    recorder = start(node_processes, "recorder", tmp_path, output=str(bag),
+                     topics=["test/odom", "odometry"], missing_warning=1.0)
+    record_odometry(graph, bag, count=20, rate=200)
+    log = tmp_path / "recorder.log"
+    assert graph.spin_until(lambda: "no publisher of /odometry has appeared" in log.read_text(), 30)
+    assert recorder.stop() == 0
+    text = log.read_text()
+    assert "is the name right? (topics there are: " in text and ODOM in text
+    assert "never recorded (no publisher appeared): /odometry" in text
+    assert [m.header.stamp.sec for m in rosbags_messages(bag)[ODOM]] == list(range(20))
+
+
 def test_recorder_refuses_to_overwrite_a_bag(node_processes: list, tmp_path: Path) -> None:
     bag = tmp_path / "bag"
     bag.mkdir()

@@ -35,8 +35,8 @@ def deltas(commands: list[Command]) -> np.ndarray:
     return np.array(rows)
 
 
-def recorder() -> DemonstrationRecorder:
-    return DemonstrationRecorder(Limits(), DT)
+def recorder(from_first_command: bool = True) -> DemonstrationRecorder:
+    return DemonstrationRecorder(Limits(), DT, from_first_command)
 
 
 def test_every_arrival_order_gives_the_same_trajectory() -> None:
@@ -88,7 +88,7 @@ def test_a_step_without_a_command_holds_the_one_before() -> None:
 
 
 def test_steps_before_the_first_command_are_at_rest() -> None:
-    demo = recorder()
+    demo = recorder(from_first_command=False)
     for i in range(3):
         demo.add_observation(STAMPS[i], observation(i))
     demo.add_command(STAMPS[0] - 1, Command(1.0, 1.0))  # before the first step: not this episode's
@@ -96,6 +96,27 @@ def test_steps_before_the_first_command_are_at_rest() -> None:
     assert demo.missing_commands(END_NS) == 2
     actions = demo.trajectory(END_NS).actions
     np.testing.assert_allclose(actions, deltas([Command(0.0, 0.0)] * 2 + [COMMANDS[2]]), atol=1e-15)
+
+
+def test_a_reaction_delay_is_not_demonstrated() -> None:
+    """The steps before the first non-zero command (a person reacting) are left out; the deltas
+    of the rest are those of the whole demonstration, from rest."""
+    stamps = [STAMPS[0] + i * STEP_NS for i in range(6)]
+    commands = [Command(0.0, 0.0)] * 3 + COMMANDS[:3]  # a stop key, then driving from step 3
+    for from_first_command, kept in ((True, [3, 4, 5]), (False, [0, 1, 2, 3, 4, 5])):
+        demo = recorder(from_first_command)
+        for i in range(6):
+            demo.add_observation(stamps[i], observation(i))
+        for i in (1, 3, 4, 5):
+            demo.add_command(stamps[i], commands[i])
+        trajectory = demo.trajectory(stamps[5] + 1)
+        np.testing.assert_array_equal(trajectory.observations, [observation(i) for i in kept])
+        np.testing.assert_allclose(trajectory.actions, deltas(commands)[-len(kept):], atol=1e-15)
+
+    never = recorder()
+    never.add_observation(STAMPS[0], observation(0))
+    never.add_command(STAMPS[0], Command(0.0, 0.0))
+    assert len(never.trajectory(END_NS)) == 0
 
 
 def test_only_steps_before_the_end_are_taken() -> None:
@@ -152,7 +173,7 @@ def test_no_steps_give_an_empty_trajectory() -> None:
 
 
 def test_a_repeated_observation_replaces_the_earlier_one() -> None:
-    demo = recorder()
+    demo = recorder(from_first_command=False)
     demo.add_observation(STAMPS[0], observation(0))
     demo.add_observation(STAMPS[0], observation(1))
     np.testing.assert_array_equal(demo.trajectory(END_NS).observations, [observation(1)])

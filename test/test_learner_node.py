@@ -27,6 +27,7 @@ from lfd_learner.command import STOP, Command, Limits
 from lfd_learner.controller import Controller, NonFiniteObservation, Step
 from lfd_learner.controller_node import EPISODE_QOS, INPUT_QOS
 from lfd_learner.critique_update import CritiquedStep, critique_update
+from lfd_learner.demonstration import DemonstrationRecorder
 from lfd_learner.geometry import Pose2D, quaternion_from_yaw
 from lfd_learner.inputs import Inputs, pair
 from lfd_learner.learner_node import STATUS_QOS
@@ -42,7 +43,7 @@ from ros_helpers import call_service, spinning_node, wait_for
 from rosgraph_msgs.msg import Clock
 from std_srvs.srv import SetBool
 
-from lfd_msgs.msg import Decision, EpisodeEvent, MemoryStatus
+from lfd_msgs.msg import Decision, DemonstrationEvent, EpisodeEvent, MemoryStatus
 from lfd_msgs.srv import ApplyCritique, Reset
 
 REPO = Path(__file__).resolve().parents[1]
@@ -729,3 +730,66 @@ def test_refused_critiques_leave_the_memory_file_byte_identical(
     accepted = world.critique(1, [0, 1], [0.0, 0.0])  # the service itself works
     assert accepted.success and accepted.memory_revision == 1
     assert memory_file.read_bytes() != before
+
+
+# --- Marked demonstrations (teach demo start|stop) -------------------------------------------
+
+
+def test_a_marked_demonstration_next_to_a_real_base_grows_the_memory(
+        world: World, node_processes: list, tmp_path: Path) -> None:
+    """Not following episodes: the learner drives; ~/demonstrate true stops it and records, from
+    its next step, the person's commands (any Twist source: here the test's, stamped 1 ms after
+    each step); false ends it at that moment and adds it, without the steps before the first
+    non-zero command; both marks go out on lfd/demonstration; then the learner drives again."""
+    memory = synthetic_memory()
+    memory_file = saved_memory(tmp_path, memory)
+    start_learner(node_processes, tmp_path, memory_file, follow_episodes=False)
+    marks: list[DemonstrationEvent] = []
+    world.node.create_subscription(DemonstrationEvent, "lfd/demonstration", marks.append, EPISODE_QOS)
+    demonstrate = world.node.create_client(SetBool, "/learner/demonstrate")
+    person = world.node.create_publisher(TwistStamped, "cmd_vel", INPUT_QOS)
+    world.wait_for_learner()
+    run = states(40, 7)
+    start_ns = 3_000_000_000
+    for i in range(5):
+        world.step(stamp_of(start_ns, i), run[i])  # driving
+
+    stop = call_service(demonstrate, SetBool.Request(data=False), TIMEOUT)
+    assert not stop.success and stop.message == "no demonstration is running"
+    started = call_service(demonstrate, SetBool.Request(data=True), TIMEOUT)
+    assert started.success and started.message == "demonstration 4 started", started.message
+    again = call_service(demonstrate, SetBool.Request(data=True), TIMEOUT)
+    assert not again.success and "already running" in again.message
+    sent = [Command(0.0, 0.0)] * 4 + [Command(0.1 * k, 0.3 - 0.05 * k) for k in range(21)]
+    for k, command in enumerate(sent):
+        stamp = stamp_of(start_ns, 5 + k)
+        world.publish(stamp, run[5 + k])
+        twist = TwistStamped()
+        twist.header.stamp = to_time(stamp + 1_000_000)
+        twist.twist.linear.x, twist.twist.angular.z = command.v, command.omega
+        person.publish(twist)
+    world.clock.publish(Clock(clock=to_time(stamp_of(start_ns, 30))))
+    assert wait_for(lambda: marks, TIMEOUT), "no START mark"
+    stopped = call_service(demonstrate, SetBool.Request(data=False), TIMEOUT)
+    assert stopped.success and stopped.message == "demonstration 4 stopped"
+    assert wait_for(lambda: len(marks) == 2, TIMEOUT), "no STOP mark"
+    first, last = marks
+    assert (first.event, first.demonstration_id) == (DemonstrationEvent.START, 4)
+    assert to_ns(first.start_stamp) == stamp_of(start_ns, 5)
+    assert (last.event, last.demonstration_id, last.reason) == (DemonstrationEvent.STOP, 4, "stopped")
+    assert to_ns(last.end_stamp) == stamp_of(start_ns, 30)
+    assert last.datapoints == 21
+
+    recorder = DemonstrationRecorder(LIMITS, DT)
+    tracker = ObservationTracker()
+    for k, command in enumerate(sent):
+        inputs = inputs_of(stamp_of(start_ns, 5 + k), run[5 + k])
+        recorder.add_observation(inputs.stamp_ns, tracker.observe(inputs.robot, inputs.ball_x, inputs.ball_y))
+        recorder.add_command(inputs.stamp_ns + 1_000_000, command)
+    expected = memory.with_demonstration(4, recorder.trajectory(stamp_of(start_ns, 30)))
+    assert wait_for(lambda: memory_file.read_bytes() == memory_bytes(expected), TIMEOUT)
+    # The learner commanded none of the person's steps: one stop as it handed over, no more.
+    during = [c for k in range(len(sent)) for c in world.commands_at(stamp_of(start_ns, 5 + k))]
+    assert during in ([], [STOP])
+    world.publish(stamp_of(start_ns, 31), run[31])  # driving again, with M grown
+    assert wait_for(lambda: any(c != STOP for c in world.commands_at(stamp_of(start_ns, 31))), TIMEOUT)

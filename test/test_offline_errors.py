@@ -62,13 +62,17 @@ def test_a_bag_without_the_topics_a_demonstration_needs(tmp_path: Path,
     assert "has no topic /teleop/cmd_vel" in error
 
 
-def test_a_rebuild_needs_the_episodes(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+def test_a_bag_without_demonstration_boundaries_is_refused(
+        tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    """Neither marks nor episodes: one long demonstration over idle time would be worse than none."""
     with TestBag(tmp_path / "bag") as bag:
         for i, (state, command) in enumerate(zip(states(10), commands(10), strict=True)):
             bag.inputs(i * DT_NS, state)
             bag.command(i * DT_NS, command)
-    error = fails(capsys, tmp_path / "memory.npz", "rebuild", tmp_path / "bag")
-    assert "has no topic /lfd/episode, which rebuilding the learner's memory needs" in error
+    for command in ("memory", "rebuild"):
+        error = fails(capsys, tmp_path / "memory.npz", command, tmp_path / "bag")
+        assert f"{tmp_path / 'bag'} has no demonstration boundaries" in error
+        assert "/lfd/demonstration (`teach demo start|stop`)" in error and "--gap SECONDS" in error
 
 
 def test_a_bag_with_no_demonstration(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
@@ -80,7 +84,7 @@ def test_a_bag_with_no_demonstration(tmp_path: Path, capsys: pytest.CaptureFixtu
 
 def test_gap_is_an_option_of_the_commands_that_split_runs_only(
         tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
-    """A rebuild reads bags with lfd/episode only, which are never split into runs."""
+    """A rebuild reads bags with episodes or marks only, which are never split into runs."""
     with pytest.raises(SystemExit) as exit_:
         main(["rebuild", str(tmp_path / "bag"), "-o", str(tmp_path / "m.npz"), "--gap", "0.5"])
     assert exit_.value.code == 2

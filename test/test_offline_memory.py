@@ -20,13 +20,13 @@ from lfd_learner.controller import Controller, Step
 from lfd_learner.demonstration import DemonstrationRecorder
 from lfd_learner.inputs import Inputs
 from lfd_learner.learner import Learner
-from lfd_learner.memory import Memory
+from lfd_learner.memory import Memory, Trajectory
 from lfd_learner.memory_file import load_memory, memory_bytes, save_memory
 from lfd_learner.observations import ObservationTracker
 from lfd_learner.policy import NearestNeighbourPolicy
 from offline_bags import DT_NS, State, TestBag, commands, inputs_of, states
 
-from lfd_msgs.msg import EpisodeEvent
+from lfd_msgs.msg import DemonstrationEvent, EpisodeEvent
 
 REPO = Path(__file__).resolve().parents[1]
 PARAMETERS = REPO / "config" / "lfd.yaml"
@@ -186,7 +186,7 @@ def teleop_demonstration(steps: list[tuple[Inputs, int, Command]]) -> Demonstrat
     return recorder
 
 
-def test_a_teleop_without_episodes_is_one_demonstration_or_one_per_run(tmp_path: Path) -> None:
+def test_a_teleop_without_boundaries_is_refused_or_split_by_gap(tmp_path: Path) -> None:
     runs = [range(0, 30), range(80, 100)]  # 2 s without odometry between them
     steps = write_teleop(tmp_path / "teleop", runs)
     assert len(steps) == 29 + 20  # the first tick has no ball pose yet
@@ -197,14 +197,83 @@ def test_a_teleop_without_episodes_is_one_demonstration_or_one_per_run(tmp_path:
                for trajectory_id, run in ((1, steps[:29]), (2, steps[29:]))]
     assert (tmp_path / "runs.npz").read_bytes() == memory_bytes(Memory.from_demonstrations(per_run))
 
-    # Without: the whole bag is one demonstration.
-    assert offline("memory", tmp_path / "teleop", "-o", tmp_path / "whole.npz") == 0
-    whole = teleop_demonstration(steps).trajectory(steps[-1][0].stamp_ns + DT_NS)
-    assert (tmp_path / "whole.npz").read_bytes() == memory_bytes(Memory.from_demonstrations([(1, whole)]))
+    # Without: no boundaries, no memory (one long demonstration would span the idle time).
+    assert offline("memory", tmp_path / "teleop", "-o", tmp_path / "whole.npz") == 1
+    assert not (tmp_path / "whole.npz").exists()
 
     # Pairing by equal stamps finds no step: odometry and ball poses never share a stamp.
-    assert offline("memory", tmp_path / "teleop", "--input-sync", "exact", "-o", tmp_path / "no.npz") == 1
+    assert offline("memory", tmp_path / "teleop", "--input-sync", "exact", "--gap", "0.5",
+                   "-o", tmp_path / "no.npz") == 1
     assert not (tmp_path / "no.npz").exists()
+
+
+def test_gap_splits_where_the_commands_pause(tmp_path: Path) -> None:
+    """Odometry never stops; the person stops pressing keys for 1.2 s: two runs, of the steps
+    within the gap of a command."""
+    run = states(60, 3)
+    sent = commands(60, 3)
+    with TestBag(tmp_path / "teleop") as bag:
+        steps = []
+        for i, state in enumerate(run):
+            steps.append(bag.inputs(i * DT_NS + DT_NS, state))
+            if not 20 <= i < 50:
+                bag.command(i * DT_NS + DT_NS, sent[i])
+    assert offline("memory", tmp_path / "teleop", "--gap", "0.5", "-o", tmp_path / "runs.npz") == 0
+    memory = load_memory(tmp_path / "runs.npz")
+    # Run 1: steps 0-19, and 20-31 within 0.5 s of command 19; run 2: steps 50-59 and the 12
+    # before them within 0.5 s of command 50, left out as at rest before the first command.
+    assert [int((memory.trajectory == t).sum()) for t in (1, 2)] == [32, 10]
+
+    def recorded(indices: range, end_ns: int) -> Trajectory:
+        tracker, recorder = ObservationTracker(), DemonstrationRecorder(LIMITS, DT)
+        for i in indices:
+            inputs = steps[i]
+            recorder.add_observation(inputs.stamp_ns, tracker.observe(inputs.robot, inputs.ball_x,
+                                                                      inputs.ball_y))
+            if not 20 <= i < 50:
+                recorder.add_command(inputs.stamp_ns, sent[i])
+        return recorder.trajectory(end_ns)
+
+    expected = Memory.from_demonstrations([(1, recorded(range(0, 32), steps[31].stamp_ns + DT_NS)),
+                                           (2, recorded(range(38, 60), steps[59].stamp_ns + DT_NS))])
+    assert (tmp_path / "runs.npz").read_bytes() == memory_bytes(expected)
+
+
+def test_marked_demonstrations_segment_the_bag(tmp_path: Path) -> None:
+    """A person's demonstrations marked start/stop (lfd/demonstration) next to a base that never
+    stops publishing: each is the steps in [start, end), from the first non-zero command; one
+    over a train episode takes its place; a STOP-less START adds nothing."""
+    run = states(100, 4)
+    sent = [Command(0.0, 0.0)] * 5 + commands(95, 4)  # the person reacts after 5 steps
+    marks = [(3, 10, 40), (4, 60, 90)]  # (id, first step, end step)
+    with TestBag(tmp_path / "bag") as bag:
+        inputs = []
+        for i, state in enumerate(run):
+            stamp = i * DT_NS + DT_NS
+            inputs.append(bag.inputs(stamp, state))
+            if i == 62:
+                bag.episode(START, 9, "train", stamp)
+            bag.command(stamp, sent[i - 10] if 10 <= i < 40 else sent[i - 60] if 60 <= i < 90
+                        else Command(0.0, 0.0))
+        bag.episode(END, 9, "train", 62 * DT_NS + DT_NS, 70 * DT_NS + DT_NS, 8)
+        for demonstration_id, first, end in marks:
+            bag.mark(DemonstrationEvent.START, demonstration_id, inputs[first].stamp_ns)
+            bag.mark(DemonstrationEvent.STOP, demonstration_id, inputs[first].stamp_ns,
+                     inputs[end].stamp_ns, end - first - 5)
+        bag.mark(DemonstrationEvent.START, 5, inputs[95].stamp_ns)
+    assert offline("memory", tmp_path / "bag", "-o", tmp_path / "memory.npz") == 0
+
+    def by_hand(first: int, end: int) -> Trajectory:
+        tracker, recorder = ObservationTracker(), DemonstrationRecorder(LIMITS, DT)
+        for i in range(first, end):
+            recorder.add_observation(inputs[i].stamp_ns, tracker.observe(
+                inputs[i].robot, inputs[i].ball_x, inputs[i].ball_y))
+            recorder.add_command(inputs[i].stamp_ns, sent[i - first])
+        return recorder.trajectory(inputs[end].stamp_ns)
+
+    expected = Memory.from_demonstrations([(d, by_hand(first, end)) for d, first, end in marks])
+    assert len(expected) == 25 + 25
+    assert (tmp_path / "memory.npz").read_bytes() == memory_bytes(expected)
 
 
 # Critiques and decisions --------------------------------------------------------------------

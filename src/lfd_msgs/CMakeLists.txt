@@ -15,6 +15,7 @@ rosidl_generate_interfaces(${PROJECT_NAME}
   "msg/CritiqueRange.msg"
   "msg/Critique.msg"
   "msg/MemoryStatus.msg"
+  "msg/DemonstrationEvent.msg"
   "srv/Reset.srv"
   "srv/ApplyCritique.srv"
   "srv/Critique.srv"

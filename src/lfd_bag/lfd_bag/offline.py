@@ -12,23 +12,31 @@ kappa, cap and record_phases.
 Segments: what one run of the controller covers.
     episodes  a bag with lfd/episode: each episode that ended, on the steps stamped in
               [start, end]; the last state (stamped end) is observed but not acted on
-    runs      a bag without it (a teleop recorded with `ros2 bag record`): the whole bag, or,
-              with a gap, each run of steps with no more than gap seconds between stamps; a run
-              ends one control period after its last step, and gets the trajectory id after the
-              largest one in the memory so far
+    marked    a bag with lfd/demonstration: each demonstration a person marked (`teach demo
+              start|stop`), on the steps stamped in [start, end), with its trajectory id; an
+              episode of a record phase it overlaps is not recorded for its phase, as the
+              learner records it only once
+    runs      a bag with neither (a teleop recorded with `ros2 bag record` and no marks), split
+              with a gap: runs of steps with no more than gap seconds between stamps, each step
+              within gap seconds of a command (a person who stops pressing keys ends a run);
+              a run ends one control period after its last step, and gets the trajectory id
+              after the largest one in the memory so far. Without a gap such a bag has no
+              demonstration boundaries and `memory` refuses it (`evaluate` takes it whole)
 
-Demonstrations: the segments in the learner's record_phases (and every run), in the order they
-ended, with trajectory id = episode id; an aborted episode is not recorded, as in the node. A
+Demonstrations: the segments in the learner's record_phases (and every marked demonstration and
+run), in the order they ended, with trajectory id = episode id (demonstration id); an aborted
+episode is not recorded, as in the node. A
 segment's commands are those stamped from its start to before its end; each step takes the
 last command stamped at or after it and before the next step, and holds the one before if it
 has none (demonstration.py).
 
 Rebuild: from the start memory (empty, or the file the learner started from), in the order the
-bags recorded them, each demonstration at its episode's END and each lfd/critique, applied with
-Learner.critique to the episode's trace rebuilt from its lfd/decision messages. Each critique
-must give the memory revision and the number of raised scaling factors the learner reported,
-and the result the datapoints and revision of the last recorded lfd/memory status; otherwise the
-rebuild fails, saying where it parted from the learner.
+bags recorded them, each demonstration at its episode's END or its STOP mark and each
+lfd/critique, applied with Learner.critique to the episode's trace rebuilt from its
+lfd/decision messages. Each critique must give the memory revision and the number of raised
+scaling factors the learner reported, and the result the datapoints and revision of the last
+recorded lfd/memory status; otherwise the rebuild fails, saying where it parted from the
+learner.
 
 Evaluation: one step at a time, open loop. At each step the policy pi = NN(o, M) is given the
 observation of the recorded inputs and, as its previous command, the command the recorded
@@ -61,16 +69,19 @@ from lfd_bag.recording import (
     OfflineError,
     RecordedCommand,
     RecordedCritique,
+    RecordedDemonstration,
     RecordedEpisode,
     Recording,
     Sync,
     read_recording,
+    topic_name,
 )
 
 Warn = Callable[[str], None]
 INPUTS = ("odom", "ball")
+MARKED = "demonstration"  # the phase of a marked demonstration's segment
 _PARAMETERS = ("control_rate", "v_max", "omega_max", "v_dot_max", "omega_dot_max", "lookup",
-               "kappa", "cap", "record_phases")
+               "kappa", "cap", "record_phases", "demonstration_from_first_command")
 
 
 @dataclass(frozen=True)
@@ -83,6 +94,7 @@ class Settings:
     kappa: float
     cap: float
     record_phases: tuple[str, ...]
+    from_first_command: bool
 
     @classmethod
     def from_parameter_file(cls, path: Path, node_name: str = "learner",
@@ -110,7 +122,8 @@ class Settings:
         except (TypeError, ValueError) as error:
             raise OfflineError(f"{path}: {error}") from None
         return cls(limits, 1.0 / rate, lookup, float(parameters["kappa"]),
-                   float(parameters["cap"]), tuple(parameters["record_phases"]))
+                   float(parameters["cap"]), tuple(parameters["record_phases"]),
+                   bool(parameters["demonstration_from_first_command"]))
 
     @property
     def dt_ns(self) -> int:
@@ -122,7 +135,8 @@ class Settings:
             raise OfflineError(f"the start memory uses the {memory.lookup!r} lookup, not "
                                f"{self.lookup!r} (--lookup {memory.lookup} to add to it)")
         return Learner(memory if memory is not None else Memory.empty(self.lookup), self.limits,
-                       self.dt, kappa=self.kappa, cap=self.cap)
+                       self.dt, kappa=self.kappa, cap=self.cap,
+                       from_first_command=self.from_first_command)
 
 
 @dataclass(frozen=True)
@@ -136,6 +150,7 @@ class Segment:
     steps: Sequence[Inputs]  # in stamp order
     expected_steps: int  # the steps the episode took (the END's count), or the run's
     aborted: bool = False
+    marked_over: bool = False  # an episode a marked demonstration overlaps: recorded as that
 
     def acted(self) -> Sequence[Inputs]:
         return [inputs for inputs in self.steps if inputs.stamp_ns < self.end_ns]
@@ -146,26 +161,52 @@ class Segment:
 
     @property
     def name(self) -> str:
+        if self.phase == MARKED:
+            return f"demonstration {self.episode_id}"
         return f"episode {self.episode_id} ({self.phase})" if self.phase else f"run {self.episode_id}"
 
 
-def episode_segment(episode: RecordedEpisode, steps: Sequence[Inputs]) -> Segment:
+def _between(steps: Sequence[Inputs], start_ns: int, end_ns: int) -> Sequence[Inputs]:
+    """The steps stamped in [start_ns, end_ns]."""
     stamps = [inputs.stamp_ns for inputs in steps]
-    first = bisect.bisect_left(stamps, episode.start_ns)
-    last = bisect.bisect_right(stamps, episode.end_ns)
+    return steps[bisect.bisect_left(stamps, start_ns):bisect.bisect_right(stamps, end_ns)]
+
+
+def episode_segment(episode: RecordedEpisode, steps: Sequence[Inputs],
+                    marked: Sequence[RecordedDemonstration] = ()) -> Segment:
+    over = any(m.start_ns <= episode.end_ns and episode.start_ns < m.end_ns for m in marked)
     return Segment(episode.episode_id, episode.phase, episode.start_ns, episode.end_ns,
-                   steps[first:last], episode.steps, episode.aborted)
+                   _between(steps, episode.start_ns, episode.end_ns), episode.steps,
+                   episode.aborted, over)
 
 
-def run_segments(steps: Sequence[Inputs], gap: float | None, dt_ns: int,
-                 first_id: int) -> list[Segment]:
-    """The whole bag as one run, or runs split where stamps are more than gap s apart."""
+def marked_segment(demonstration: RecordedDemonstration, steps: Sequence[Inputs]) -> Segment:
+    acted = [s for s in _between(steps, demonstration.start_ns, demonstration.end_ns)
+             if s.stamp_ns < demonstration.end_ns]
+    return Segment(demonstration.demonstration_id, MARKED, demonstration.start_ns,
+                   demonstration.end_ns, acted, len(acted))
+
+
+def run_segments(steps: Sequence[Inputs], commands: Sequence[RecordedCommand], gap: float | None,
+                 dt_ns: int, first_id: int) -> list[Segment]:
+    """The whole bag as one run; or, with a gap, runs split where stamps are more than gap s
+    apart, of the steps within gap s of a command."""
+    gap_ns = None if gap is None else round(gap * 1e9)
+    command_stamps = sorted(c.stamp_ns for c in commands)
+
+    def active(stamp_ns: int) -> bool:  # a command within gap_ns of it, before or after
+        i = bisect.bisect_left(command_stamps, stamp_ns - gap_ns)
+        return i < len(command_stamps) and command_stamps[i] <= stamp_ns + gap_ns
+
     runs: list[list[Inputs]] = []
     for inputs in steps:
-        if runs and (gap is None or inputs.stamp_ns - runs[-1][-1].stamp_ns <= gap * 1e9):
+        if gap_ns is not None and not active(inputs.stamp_ns):
+            runs.append([])  # an idle step ends the run
+        elif runs and runs[-1] and (gap_ns is None or inputs.stamp_ns - runs[-1][-1].stamp_ns <= gap_ns):
             runs[-1].append(inputs)
         else:
             runs.append([inputs])
+    runs = [run for run in runs if run]
     return [Segment(first_id + i, "", run[0].stamp_ns, run[-1].stamp_ns + dt_ns, run, len(run))
             for i, run in enumerate(runs)]
 
@@ -180,11 +221,12 @@ class Bag:
     @classmethod
     def read(cls, path: Path, settings: Settings, *, remap: dict[str, str] | None, sync: Sync,
              needs: Sequence[str], why: str, warn: Warn, gap: float | None = None,
-             first_run_id: int = 1) -> Bag:
+             first_run_id: int = 1, bounded: bool = False) -> Bag:
         """The bag at path; warns of the steps left out for want of a usable ball frame.
 
         Raises:
-            OfflineError: the bag cannot be read or lacks a topic of needs.
+            OfflineError: the bag cannot be read or lacks a topic of needs; or, bounded (the
+                segments must be demonstrations), it has no marks, no episodes and no gap.
         """
         remap = remap or {}
         recording = read_recording(path, remap)
@@ -193,9 +235,21 @@ class Bag:
         if recording.frame_errors:
             warn(f"{recording.path}: {recording.frame_errors} steps without a usable ball frame "
                  "(neither the odometry's nor the robot's) were left out")
-        if recording.has("lfd/episode", remap):
-            return cls(recording, [episode_segment(e, steps) for e in recording.episodes])
-        return cls(recording, run_segments(steps, gap, settings.dt_ns, first_run_id))
+        marked = [e for e in recording.events if isinstance(e, RecordedDemonstration)]
+        if recording.has("lfd/episode", remap) or marked:
+            segments = [marked_segment(e, steps) if isinstance(e, RecordedDemonstration)
+                        else episode_segment(e, steps, marked)
+                        for e in recording.events if not isinstance(e, RecordedCritique)]
+            return cls(recording, segments)
+        if bounded and gap is None:
+            raise OfflineError(
+                f"{recording.path} has no demonstration boundaries: no marks on "
+                f"{topic_name('lfd/demonstration', remap)} (`teach demo start|stop`), no episodes "
+                f"on {topic_name('lfd/episode', remap)}: record one of them (or let `offline "
+                "memory` split it into runs with --gap SECONDS, at gaps in the odometry or the "
+                "commands)")
+        return cls(recording, run_segments(steps, recording.commands, gap, settings.dt_ns,
+                                           first_run_id))
 
 
 def _next_trajectory_id(memory: Memory) -> int:
@@ -207,7 +261,9 @@ def _next_trajectory_id(memory: Memory) -> int:
 
 def records(segment: Segment, settings: Settings) -> bool:
     """Whether the learner records the segment as a demonstration."""
-    return not segment.aborted and (segment.phase == "" or segment.phase in settings.record_phases)
+    if segment.aborted or segment.marked_over:
+        return False
+    return segment.phase in ("", MARKED) or segment.phase in settings.record_phases
 
 
 def record_demonstration(learner: Learner, segment: Segment,
@@ -229,18 +285,18 @@ def record_demonstration(learner: Learner, segment: Segment,
 
 def add_demonstration(learner: Learner, settings: Settings, segment: Segment,
                       commands: Sequence[RecordedCommand], warn: Warn) -> tuple[int, int] | None:
-    """Add the segment's demonstration to the learner's memory, if the learner records it and
-    it has steps; (trajectory id, datapoints added) if it did."""
+    """Add the segment's demonstration to the learner's memory, if the learner records it;
+    (trajectory id, datapoints added) if that added any."""
     if not records(segment, settings):
         return None
     recorder = record_demonstration(learner, segment, commands)
     recorded = recorder.steps_before(segment.end_ns)
     if recorded < segment.expected_steps:
         warn(f"{segment.name}: recorded {recorded} of {segment.expected_steps} steps")
-    if not recorded:
-        return None
+    before = len(learner.memory)
     learner.use(learner.with_demonstration(segment.episode_id, recorder, segment.end_ns))
-    return segment.episode_id, recorded
+    added = len(learner.memory) - before
+    return (segment.episode_id, added) if added else None
 
 
 @dataclass(frozen=True)
@@ -266,13 +322,14 @@ def build_memory(bags: Sequence[Path], settings: Settings, *, start: Memory | No
     for path in bags:
         bag = Bag.read(path, settings, remap=remap, sync=sync, needs=(*INPUTS, "cmd_vel"),
                        why="a demonstration", warn=warn, gap=gap,
-                       first_run_id=_next_trajectory_id(learner.memory))
+                       first_run_id=_next_trajectory_id(learner.memory), bounded=True)
         for segment in bag.segments:
             if added := add_demonstration(learner, settings, segment, bag.recording.commands, warn):
                 demonstrations.append(added)
     if not demonstrations:
         raise OfflineError(f"no demonstration in {', '.join(map(str, bags))}: no episode of the "
-                           f"phases {', '.join(settings.record_phases)} (or run) with steps")
+                           f"phases {', '.join(settings.record_phases)}, marked demonstration "
+                           "or run with steps")
     return Built(learner.memory, demonstrations)
 
 
@@ -291,15 +348,16 @@ def rebuild_memory(bags: Sequence[Path], settings: Settings, *, start: Memory | 
     critiques = 0
     last_status = None  # (bag, status)
     for path in bags:
-        bag = Bag.read(path, settings, remap=remap, sync=sync,
-                       needs=(*INPUTS, "cmd_vel", "lfd/episode"),
-                       why="rebuilding the learner's memory", warn=warn)
-        segments = iter(bag.segments)  # one per episode, in the order of recording.episodes
+        bag = Bag.read(path, settings, remap=remap, sync=sync, needs=(*INPUTS, "cmd_vel"),
+                       why="rebuilding the learner's memory", warn=warn, bounded=True)
+        segments = iter(bag.segments)  # one per episode and marked demonstration, in order
         ended: dict[int, Segment] = {}
         in_bag = 0
         for event in bag.recording.events:
-            if isinstance(event, RecordedEpisode):
-                segment = ended[event.episode_id] = next(segments)
+            if not isinstance(event, RecordedCritique):
+                segment = next(segments)
+                if isinstance(event, RecordedEpisode):
+                    ended[event.episode_id] = segment
                 if added := add_demonstration(learner, settings, segment, bag.recording.commands,
                                               warn):
                     demonstrations.append(added)

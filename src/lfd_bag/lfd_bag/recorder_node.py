@@ -3,8 +3,12 @@
 Parameters:
     output (string): The bag directory; default ``lfd_<YYYY_MM_DD-HH_MM_SS>``. An existing path
         is refused.
-    topics (string[]): Absolute names of the topics to record; empty (default) records every
-        topic that is not hidden.
+    topics (string[]): The topics to record; empty (default) records every topic that is not
+        hidden. Relative names (``odom``, ``~/x``) are resolved against the node's namespace,
+        as ``ros2 bag record`` resolves them (``odom`` is ``/odom`` in the root namespace).
+    missing_warning (double): Every this many seconds, a requested topic that has not appeared
+        (no publisher) yet is warned of, once, naming the topics there are (default 5.0); the
+        log at the end names those never recorded.
     discovery_period (double): Seconds between looks for new topics (default 0.2).
     flush_period (double): Seconds between flushes to disk (default 0.5): what a SIGKILL loses.
         Both periods are of steady (wall) time, also on sim time.
@@ -33,6 +37,7 @@ from typing import Any
 
 import rclpy
 from rclpy.clock import Clock, ClockType
+from rclpy.exceptions import InvalidTopicNameException
 from rclpy.executors import ExternalShutdownException
 from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
 from rclpy.node import Node
@@ -93,9 +98,12 @@ class Recorder(Node):
         output = self.declare_parameter("output", "").value or time.strftime(
             "lfd_%Y_%m_%d-%H_%M_%S"
         )
-        self._wanted = set(
-            self.declare_parameter("topics", Parameter.Type.STRING_ARRAY).value or ()
-        )
+        requested = self.declare_parameter("topics", Parameter.Type.STRING_ARRAY).value or ()
+        try:
+            self._wanted = {self.resolve_topic_name(topic, only_expand=True) for topic in requested}
+        except InvalidTopicNameException as error:
+            raise BagError(f"topics: {error}") from None
+        missing_warning = self.declare_parameter("missing_warning", 5.0).value
         discovery_period = self.declare_parameter("discovery_period", 0.2).value
         flush_period = self.declare_parameter("flush_period", 0.5).value
         self._depth = self.declare_parameter("queue_depth", 1000).value
@@ -116,7 +124,11 @@ class Recorder(Node):
         steady = Clock(clock_type=ClockType.STEADY_TIME)
         self.create_timer(discovery_period, self._discover, clock=steady)
         self.create_timer(flush_period, self._writer.flush, clock=steady)
-        wanted = sorted(self._wanted) if self._wanted else "all topics"
+        self._missing_warning = missing_warning
+        self._warned: set[str] = set()
+        if self._wanted:
+            self.create_timer(missing_warning, self._warn_missing, clock=steady)
+        wanted = ", ".join(sorted(self._wanted)) if self._wanted else "all topics"
         self.get_logger().info(f"recording {wanted} to {self._writer.path}")
 
     def close(self) -> None:
@@ -126,6 +138,21 @@ class Recorder(Node):
             f"wrote {self._writer.message_count} messages on {len(self._recorded)} topics "
             f"to {self._writer.path}"
         )
+        if missing := sorted(self._wanted - self._recorded):
+            self.get_logger().warning(f"never recorded (no publisher appeared): {', '.join(missing)}")
+
+    def _warn_missing(self) -> None:
+        """Each requested topic that has not appeared yet, once."""
+        missing = sorted(self._wanted - self._recorded - self._skipped - self._warned)
+        if not missing:
+            return
+        there = sorted(t for t, _ in self.get_topic_names_and_types() if not topic_or_service_is_hidden(t))
+        for topic in missing:
+            self.get_logger().warning(
+                f"no publisher of {topic} has appeared in {self._missing_warning:g} s: is the name "
+                f"right? (topics there are: {', '.join(there) or 'none'})"
+            )
+        self._warned.update(missing)
 
     def _discover(self) -> None:
         if self._use_sim_time and self.get_clock().now().nanoseconds == 0:

@@ -10,6 +10,9 @@ of them, with the same conversions (lfd_learner.messages):
                    use_sim_time when the graph runs on sim time)
     lfd/episode    the episodes, from their END events (which carry the start and end stamps,
                    the phase and the steps); an episode with no END in the bag never finished
+    lfd/demonstration
+                   the demonstrations a person marked, from their STOP marks (which carry the
+                   start and end stamps); one with no STOP in the bag was never added
     lfd/decision   the learner's steps (lfd_learner.messages.step_from_decision)
     lfd/critique   the critiques the critic had applied (lfd_msgs/Critique)
     lfd/memory     the learner's memory status after each change
@@ -58,7 +61,7 @@ from lfd_learner.messages import (
 )
 
 from lfd_bag.bag_reader import BagReadError, read_messages, read_topics
-from lfd_msgs.msg import EpisodeEvent
+from lfd_msgs.msg import DemonstrationEvent, EpisodeEvent
 
 
 class OfflineError(Exception):
@@ -70,6 +73,7 @@ TOPICS: dict[str, str] = {
     "ball": "/ball",
     "cmd_vel": "/cmd_vel",
     "lfd/episode": "/lfd/episode",
+    "lfd/demonstration": "/lfd/demonstration",
     "lfd/decision": "/lfd/decision",
     "lfd/critique": "/lfd/critique",
     "lfd/memory": "/lfd/memory",
@@ -98,6 +102,17 @@ class RecordedEpisode:
     @property
     def aborted(self) -> bool:
         return self.outcome == EpisodeEvent.OUTCOME_ABORTED
+
+
+@dataclass(frozen=True)
+class RecordedDemonstration:
+    """A demonstration a person marked, from its STOP mark."""
+
+    demonstration_id: int
+    start_ns: int  # stamp of its first step
+    end_ns: int  # steps stamped before it are in it
+    datapoints: int  # what the learner added from it
+    published_ns: int
 
 
 @dataclass(frozen=True)
@@ -135,7 +150,8 @@ class Recording:
     topics: dict[str, str]  # name -> type, of the whole bag
     inputs: list[tuple[int, Odometry | BallPose]] = field(default_factory=list)  # (log time, input)
     commands: list[RecordedCommand] = field(default_factory=list)
-    events: list[RecordedEpisode | RecordedCritique] = field(default_factory=list)  # as published
+    events: list[RecordedEpisode | RecordedDemonstration | RecordedCritique] = field(
+        default_factory=list)  # as published
     decisions: dict[int, list[Step]] = field(default_factory=dict)  # by episode id
     statuses: list[RecordedStatus] = field(default_factory=list)  # as published
     frame_errors: int = 0
@@ -253,6 +269,11 @@ def _add(recording: Recording, name: str, msg: Any, log_time_ns: int, published_
             recording.events.append(RecordedEpisode(
                 msg.episode_id, msg.phase, to_ns(msg.start_stamp), to_ns(msg.end_stamp), msg.steps,
                 msg.outcome, published_ns))
+    elif name == "lfd/demonstration":
+        if msg.event == DemonstrationEvent.STOP:
+            recording.events.append(RecordedDemonstration(
+                msg.demonstration_id, to_ns(msg.start_stamp), to_ns(msg.end_stamp), msg.datapoints,
+                published_ns))
     elif name == "lfd/decision":
         recording.decisions.setdefault(msg.episode_id, []).append(step_from_decision(msg))
     elif name == "lfd/critique":

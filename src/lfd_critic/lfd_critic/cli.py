@@ -4,6 +4,7 @@
     teach draw ID [-o FILE.png]                 draw an episode (time ticks to read ranges off)
     teach critique ID --bad 0.8:1.9 --good 0:0.8 [--label START:END:G] [--source human]
     teach auto ID                               the automated critic's assessment, sent as a critique
+    teach demo start|stop                       mark a demonstration (any teleop on cmd_vel drives)
 
 Times are seconds from the episode's start, ranges half-open [START, END) (lfd_critic/ranges.py).
 Drawing and the automated critic take the world (bounds, interception distance, limits) from
@@ -28,6 +29,7 @@ from lfd_sim.parameter_file import ParameterFileError, node_parameters
 from lfd_sim.world import Outcome, WorldConfig
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
+from std_srvs.srv import SetBool
 
 from lfd_critic.auto_critic import AutoCritic, AutoCriticConfig
 from lfd_critic.messages import range_msg, record_from_response
@@ -46,8 +48,9 @@ class CriticClient:
     """Calls of the critic node's services: waiting at most timeout s for the service to appear,
     ANSWER_TIMEOUT s for its answer."""
 
-    def __init__(self, critic: str, timeout: float) -> None:
+    def __init__(self, critic: str, timeout: float, learner: str = "/learner") -> None:
         self.critic = critic.rstrip("/")
+        self.learner = learner.rstrip("/")
         self.timeout = timeout
         self.context = rclpy.Context()
         rclpy.init(context=self.context)
@@ -55,12 +58,15 @@ class CriticClient:
         self.executor = SingleThreadedExecutor(context=self.context)
         self.executor.add_node(self.node)
 
-    def call(self, service_type: Any, name: str, request: Any) -> Any:
-        service = f"{self.critic}/{name}"
+    def call(self, service_type: Any, name: str, request: Any, node: str = "critic") -> Any:
+        """Call the critic's service name (or, node="learner", the learner's)."""
+        prefix = self.critic if node == "critic" else self.learner
+        service = f"{prefix}/{name}"
         client = self.node.create_client(service_type, service)
         if not client.wait_for_service(timeout_sec=self.timeout):
-            raise TeachError(f"no critic node answers {service} (waited {self.timeout:g} s): is the "
-                             "critic running (`ros2 run lfd_critic critic`), with the same ROS_DOMAIN_ID?")
+            raise TeachError(f"no {node} node answers {service} (waited {self.timeout:g} s): is the "
+                             f"{node} running (`ros2 run lfd_{node} {node}`), with the same "
+                             "ROS_DOMAIN_ID?")
         future = client.call_async(request)
         self.executor.spin_until_future_complete(future, timeout_sec=ANSWER_TIMEOUT)
         if not future.done():
@@ -168,10 +174,19 @@ def auto(critic: CriticClient, args: argparse.Namespace) -> None:
     print(send_critique(critic, args.episode_id, assessment.ranges, args.source))
 
 
+def demo(critic: CriticClient, args: argparse.Namespace) -> None:
+    response = critic.call(SetBool, "demonstrate", SetBool.Request(data=args.action == "start"),
+                           node="learner")
+    if not response.success:
+        raise TeachError(response.message)
+    print(response.message)
+
+
 def parser() -> argparse.ArgumentParser:
     top = argparse.ArgumentParser(prog="teach", description="Critique the learner's executions through the "
                                   "critic node's services.")
     top.add_argument("--critic", default="/critic", help="the critic node (default /critic)")
+    top.add_argument("--learner", default="/learner", help="the learner node (default /learner)")
     top.add_argument("--timeout", type=float, default=5.0,
                      help="s to wait for the critic's services to appear (default 5)")
     commands = top.add_subparsers(dest="command", required=True)
@@ -209,6 +224,11 @@ def parser() -> argparse.ArgumentParser:
     command.add_argument("--source", default="auto", help="recorded as who critiqued (default auto)")
     with_parameters(command)
     command.set_defaults(run=auto)
+
+    command = commands.add_parser("demo", help="start or stop a demonstration (the learner stops "
+                                  "driving and records the commands on cmd_vel)")
+    command.add_argument("action", choices=["start", "stop"])
+    command.set_defaults(run=demo)
     return top
 
 
@@ -217,7 +237,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     if args.timeout <= 0 or not math.isfinite(args.timeout):
         print("teach: --timeout must be a positive number of seconds", file=sys.stderr)
         return 2
-    critic = CriticClient(args.critic, args.timeout)
+    critic = CriticClient(args.critic, args.timeout, args.learner)
     try:
         args.run(critic, args)
     except TeachError as error:

@@ -37,7 +37,8 @@ class HeadlessGraph:
         self.teacher = Controller(TeacherPolicy(rules, limits, dt), limits, dt)
         self.teacher_phases = list(teacher["drive_phases"])
         self.learner = Learner(Memory.empty(learner["lookup"]), limits, dt, kappa=learner["kappa"],
-                               cap=learner["cap"], traces_kept=learner["traces_kept"])
+                               cap=learner["cap"], traces_kept=learner["traces_kept"],
+                               from_first_command=learner["demonstration_from_first_command"])
         self.learner_phases = list(learner["drive_phases"])
         self.record_phases = list(learner["record_phases"])
         self._time_ns = self.reset_gap_ns  # as the simulator's lockstep clock

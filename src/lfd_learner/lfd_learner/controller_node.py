@@ -29,6 +29,10 @@ command on every step while it is disabled (service ~/enable), has no policy, or
 give no finite observation; and one when it stops driving with a command of its own in force
 (at the END of an episode it drove, or at the first tick after, whatever episode events came
 or did not). Commands stay within the Table 1 limits.
+
+A person demonstrating (the learner's ~/demonstrate, attribute demonstrating) makes the node
+record instead of drive, in an episode of any phase or, not following episodes, at any time;
+it withdraws a command of its own in force as it does on leaving an episode it drove.
 """
 
 from __future__ import annotations
@@ -114,6 +118,7 @@ class ControllerNode(Node):
         self.drive_phases = self._string_list("drive_phases", drive_phases)
         self.record_phases = self._string_list("record_phases", record_phases)
         self.enabled = self.declare_parameter("enabled", True).value
+        self.demonstrating = False  # a person drives: record, whatever the episode's phase
 
         self.controller = Controller(None, self.limits, self.dt)
         self.sync = InputSync(exact=sync == "exact")
@@ -147,8 +152,12 @@ class ControllerNode(Node):
     def on_step(self, step: Step, episode: Episode | None) -> None:
         """A step was driven (its command already sent)."""
 
-    def on_observation(self, stamp_ns: int, observation: np.ndarray, episode: Episode) -> None:
-        """A step of an episode in a record phase was observed."""
+    def records(self, stamp_ns: int) -> bool:
+        """Whether to observe and record the step of these inputs (called before observing)."""
+        return True
+
+    def on_observation(self, stamp_ns: int, observation: np.ndarray, episode: Episode | None) -> None:
+        """A step to record was observed (in an episode of a record phase, or demonstrating)."""
 
     def on_episode_start(self, episode: Episode) -> None:
         """An episode started (after the controller was reset)."""
@@ -195,7 +204,7 @@ class ControllerNode(Node):
 
     def _on_inputs(self, inputs: Inputs) -> None:
         if not self.follow_episodes:
-            self._act(inputs, None, Role.DRIVE)
+            self._act(inputs, None, Role.RECORD if self.demonstrating else Role.DRIVE)
             return
         episode = self.episode
         if (episode is None or inputs.stamp_ns < episode.start_ns
@@ -204,11 +213,14 @@ class ControllerNode(Node):
             self._pending.append(inputs)
             return
         episode.begun = True
-        if episode.role is not Role.IDLE:
-            self._act(inputs, episode, episode.role)
+        role = Role.RECORD if self.demonstrating else episode.role
+        if role is not Role.IDLE:
+            self._act(inputs, episode, role)
 
     def _act(self, inputs: Inputs, episode: Episode | None, role: Role) -> None:
         if role is Role.RECORD:
+            if not self.records(inputs.stamp_ns):
+                return
             try:
                 observation = self.controller.observe(inputs.robot, inputs.ball_x, inputs.ball_y)
             except NonFiniteObservation as error:
@@ -281,11 +293,13 @@ class ControllerNode(Node):
         """What the node does now: drive or record in a running episode (always drive when not
         following episodes), or nothing."""
         if not self.follow_episodes:
-            return Role.DRIVE
+            return Role.RECORD if self.demonstrating else Role.DRIVE
         episode = self.episode
-        if episode is None or episode.end_ns is not None or episode.role is Role.IDLE:
+        if episode is None or episode.end_ns is not None:
             return None
-        return episode.role
+        if self.demonstrating:
+            return Role.RECORD
+        return None if episode.role is Role.IDLE else episode.role
 
     def _driving(self) -> bool:
         return self._active_role() is Role.DRIVE

@@ -26,9 +26,10 @@ from lfd_learner.memory import OMEGA, Trajectory, V
 class DemonstrationRecorder:
     """Collects one demonstration's steps and commands."""
 
-    def __init__(self, limits: Limits, dt: float) -> None:
+    def __init__(self, limits: Limits, dt: float, from_first_command: bool = True) -> None:
         self.limits = limits
         self.dt = dt
+        self.from_first_command = from_first_command
         self._steps: dict[int, np.ndarray] = {}
         self._commands: list[tuple[int, int, Command]] = []  # (stamp, arrival, command)
 
@@ -64,8 +65,13 @@ class DemonstrationRecorder:
 
     def trajectory(self, end_ns: int) -> Trajectory:
         """The demonstration as (observation, delta command) pairs, over the steps stamped
-        before end_ns (the episode's last state, on which nobody acts)."""
+        before end_ns (the episode's last state, on which nobody acts), from the first with a
+        non-zero command if from_first_command (none if there is none)."""
         stamps, commands = self._steps_before(end_ns)
+        if self.from_first_command:
+            first = next((i for i, c in enumerate(commands) if c is not None and c != STOP),
+                         len(commands))
+            stamps, commands = stamps[first:], commands[first:]
         previous = held = STOP
         actions = []
         for command in commands:

@@ -35,8 +35,9 @@ class Trace:
 
 class Learner:
     def __init__(self, memory: Memory, limits: Limits, dt: float, *, kappa: float = 0.1,
-                 cap: float = 1.0, traces_kept: int = 500) -> None:
+                 cap: float = 1.0, traces_kept: int = 500, from_first_command: bool = True) -> None:
         self.kappa = kappa
+        self.from_first_command = from_first_command
         self.cap = cap
         self.traces_kept = traces_kept
         self.controller = Controller(None, limits, dt)
@@ -88,7 +89,8 @@ class Learner:
 
     def recorder(self) -> DemonstrationRecorder:
         """A recorder for a demonstration under this learner's limits and control period."""
-        return DemonstrationRecorder(self.controller.limits, self.controller.dt)
+        return DemonstrationRecorder(self.controller.limits, self.controller.dt,
+                                     self.from_first_command)
 
     def with_demonstration(self, episode_id: int, recorder: DemonstrationRecorder,
                            end_ns: int) -> Memory:

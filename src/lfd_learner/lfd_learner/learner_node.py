@@ -10,33 +10,58 @@ Besides what every ControllerNode does (controller_node.py):
     serves     ~/apply_critique (lfd_msgs/srv/ApplyCritique): Eq. 3 over per-step labels of an
                episode it drove; M is saved before the answer, and a refused request (or a
                failed save) leaves M and its file exactly as they were
+               ~/demonstrate (std_srvs/srv/SetBool): true starts, false stops, a demonstration
+               a person marks (with any teleop on cmd_vel); see below
+
+Marked demonstrations, for a person with a teleop, next to a real base or in the simulated
+graph. From a start the learner stops driving and records, from the first step it takes, every
+step and the commands on cmd_vel; at the stop (or, following episodes, at the END of the episode
+it lies in) the steps stamped before that moment make one demonstration, added to M as those of
+a train episode are, with trajectory id one above the largest in M. Following episodes, a start
+between episodes takes effect at the next episode's first step, and an episode recorded as a
+demonstration this way is not recorded a second time for its phase. Both marks go out on
+lfd/demonstration (lfd_msgs/DemonstrationEvent, the STOP once the demonstration is in M), so
+that a bag holds where each demonstration starts and ends (`offline memory` segments by them).
 """
 
 from __future__ import annotations
 
 from collections import deque
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 from rclpy.clock import Clock, ClockType
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
+from std_srvs.srv import SetBool
 
 from lfd_learner.command import Command
 from lfd_learner.controller import Step
-from lfd_learner.controller_node import INPUT_QOS, ControllerNode, Episode, Role, spin
+from lfd_learner.controller_node import EPISODE_QOS, INPUT_QOS, ControllerNode, Episode, Role, spin
 from lfd_learner.critique_update import CritiqueError
 from lfd_learner.demonstration import DemonstrationRecorder
 from lfd_learner.learner import Learner
 from lfd_learner.memory import Memory
 from lfd_learner.memory_file import MemoryFileError, load_memory, save_memory
-from lfd_learner.messages import decision_msg, to_time
+from lfd_learner.messages import decision_msg, set_time, to_time
 from lfd_learner.serialized import command_from_data
-from lfd_msgs.msg import Decision, EpisodeEvent, MemoryStatus
+from lfd_msgs.msg import Decision, DemonstrationEvent, EpisodeEvent, MemoryStatus
 from lfd_msgs.srv import ApplyCritique
 
 STATUS_QOS = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
                         durability=DurabilityPolicy.TRANSIENT_LOCAL)
 TRACE_QOS = INPUT_QOS  # the critic and the recorder need every decision
+
+
+@dataclass
+class MarkedDemonstration:
+    """A demonstration a person started (and may have stopped) with ~/demonstrate."""
+
+    demonstration_id: int
+    recorder: DemonstrationRecorder
+    start_ns: int | None = None  # the stamp of its first step, once taken
+    end_ns: int | None = None  # steps stamped before this are in it, once stopped
+    reason: str = ""
 
 
 class LearnerNode(ControllerNode):
@@ -51,6 +76,7 @@ class LearnerNode(ControllerNode):
         cap = self.declare_parameter("cap", 1.0).value
         traces_kept = self.declare_parameter("traces_kept", 500).value
         self.demonstration_grace = self.declare_parameter("demonstration_grace", 1.0).value
+        from_first_command = self.declare_parameter("demonstration_from_first_command", True).value
 
         if self.memory_file.exists():
             memory = load_memory(self.memory_file)  # a bad file stops the node with its reason
@@ -63,13 +89,15 @@ class LearnerNode(ControllerNode):
             memory = Memory.empty(lookup)
             self.get_logger().info(f"no memory at {self.memory_file} yet: demonstrate the task")
         self.learner = Learner(memory, self.limits, self.dt, kappa=kappa, cap=cap,
-                               traces_kept=traces_kept)
+                               traces_kept=traces_kept, from_first_command=from_first_command)
         self.controller = self.learner.controller
 
         self._recording: tuple[Episode, DemonstrationRecorder] | None = None
         # Commands that arrive before the START event of their demonstration.
         self._early_commands: deque[tuple[int, Command]] = deque(maxlen=64)
         self._grace_timer = None
+        self._marked: MarkedDemonstration | None = None
+        self._marked_timer = None
 
         self.decision_publisher = self.create_publisher(Decision, "lfd/decision", TRACE_QOS)
         self._decision = Decision()  # refilled at every step (messages.decision_msg)
@@ -78,7 +106,10 @@ class LearnerNode(ControllerNode):
         # the learner's own at every step it drives (decoding one costs as much as sending it).
         self.create_subscription(self._cmd_type, "cmd_vel", self._on_teacher_command, INPUT_QOS,
                                  raw=True)
+        self.demonstration_publisher = self.create_publisher(DemonstrationEvent, "lfd/demonstration",
+                                                             EPISODE_QOS)
         self.create_service(ApplyCritique, "~/apply_critique", self._on_apply_critique)
+        self.create_service(SetBool, "~/demonstrate", self._on_demonstrate)
         self._publish_status()
 
     @property
@@ -96,6 +127,13 @@ class LearnerNode(ControllerNode):
     def on_episode_start(self, episode: Episode) -> None:
         if self._recording is not None:
             self._finish_demonstration()
+        marked = self._marked
+        if marked is not None and (marked.end_ns is not None or marked.start_ns is not None):
+            # Stopped and waiting for late steps, or a START without the END before it.
+            self._stop_marked(episode.start_ns, f"episode {episode.episode_id} started")
+            self._finish_marked()
+        if self.demonstrating:
+            return  # the person's demonstration takes this episode
         if episode.role is Role.DRIVE:
             self.learner.begin_episode(episode.episode_id)
         elif episode.role is Role.RECORD:
@@ -107,6 +145,9 @@ class LearnerNode(ControllerNode):
             self._recording = (episode, recorder)
 
     def on_episode_end(self, episode: Episode) -> None:
+        marked = self._marked
+        if marked is not None and marked.start_ns is not None and marked.end_ns is None:
+            self._stop_marked(episode.end_ns, f"episode {episode.episode_id} ended")
         if episode.role is Role.DRIVE:
             self.learner.end_episode(episode.episode_id, episode.end_ns)
         if self._recording is not None and self._recording[0] is episode:
@@ -119,7 +160,21 @@ class LearnerNode(ControllerNode):
 
     # Recording ----------------------------------------------------------------------------
 
-    def on_observation(self, stamp_ns: int, observation: np.ndarray, episode: Episode) -> None:
+    def records(self, stamp_ns: int) -> bool:
+        marked = self._marked
+        if not self.demonstrating or marked is None:
+            return True
+        if marked.start_ns is None:  # its first step: the observations start afresh here
+            marked.start_ns = stamp_ns
+            self.controller.reset()
+            self._publish_mark(DemonstrationEvent.START, marked)
+            self.get_logger().info(f"demonstration {marked.demonstration_id} started")
+        return marked.start_ns <= stamp_ns and (marked.end_ns is None or stamp_ns < marked.end_ns)
+
+    def on_observation(self, stamp_ns: int, observation: np.ndarray, episode: Episode | None) -> None:
+        if self.demonstrating:
+            self._marked.recorder.add_observation(stamp_ns, observation)
+            return
         if self._recording is not None and self._recording[0] is episode:
             self._recording[1].add_observation(stamp_ns, observation)
             if episode.end_ns is not None and self._demonstration_complete():
@@ -131,6 +186,9 @@ class LearnerNode(ControllerNode):
         stamp, command = command_from_data(data, self.stamped_cmd)
         if stamp is None:
             stamp = self.get_clock().now().nanoseconds
+        if self._marked is not None:  # pairing drops those before its first step or at its end
+            self._marked.recorder.add_command(stamp, command)
+            return
         if self._recording is None:
             self._early_commands.append((stamp, command))
             return
@@ -157,6 +215,8 @@ class LearnerNode(ControllerNode):
             self._grace_timer.cancel()
             self.destroy_timer(self._grace_timer)
             self._grace_timer = None
+        self._marked: MarkedDemonstration | None = None
+        self._marked_timer = None
         if self._recording is None:
             return
         episode, recorder = self._recording
@@ -175,6 +235,82 @@ class LearnerNode(ControllerNode):
             return
         if self._commit(self.learner.with_demonstration(episode.episode_id, recorder, end_ns)):
             self._publish_status()
+
+    # Marked demonstrations ----------------------------------------------------------------
+
+    def _on_demonstrate(self, request: SetBool.Request, response: SetBool.Response) -> SetBool.Response:
+        marked = self._marked
+        if request.data:
+            if marked is not None and marked.end_ns is None:
+                response.success = False
+                response.message = f"demonstration {marked.demonstration_id} is already running"
+                return response
+            if marked is not None:  # stopped, waiting for its last steps: add it now
+                self._finish_marked()
+            ids = self.memory.trajectory
+            demonstration_id = int(ids.max()) + 1 if len(ids) else 1
+            self._marked = MarkedDemonstration(demonstration_id, self.learner.recorder())
+            self.demonstrating = True
+            self.controller.interrupt()
+            if self._moving:  # now, not at the next tick, which may come after its first step
+                self._withdraw(self.get_clock().now().nanoseconds)
+            if self._recording is not None:
+                self.get_logger().warning(f"episode {self._recording[0].episode_id} is not recorded: "
+                                          f"demonstration {demonstration_id} takes it")
+                self._recording = None
+            waits = self.follow_episodes and (self.episode is None or self.episode.end_ns is not None)
+            response.success = True
+            response.message = (f"demonstration {demonstration_id} "
+                                + ("starts with the next episode" if waits else "started"))
+            return response
+        if marked is None or marked.end_ns is not None:
+            response.success, response.message = False, "no demonstration is running"
+            return response
+        self._stop_marked(self.get_clock().now().nanoseconds, "stopped")
+        response.success = True
+        response.message = f"demonstration {marked.demonstration_id} stopped"
+        return response
+
+    def _stop_marked(self, end_ns: int, reason: str) -> None:
+        """Stop the marked demonstration at end_ns. The node goes on recording its steps stamped
+        before end_ns that are still under way, for demonstration_grace s (or until the next
+        start or episode), and then adds it."""
+        marked = self._marked
+        if marked.end_ns is None:
+            marked.end_ns, marked.reason = end_ns, reason
+        if marked.start_ns is None:
+            self.get_logger().warning(f"demonstration {marked.demonstration_id} {reason} before "
+                                      "its first step: nothing recorded")
+            self._marked, self.demonstrating = None, False
+            return
+        if self._marked_timer is None:
+            self._marked_timer = self.create_timer(self.demonstration_grace, self._finish_marked,
+                                                   clock=Clock(clock_type=ClockType.STEADY_TIME))
+
+    def _finish_marked(self) -> None:
+        if self._marked_timer is not None:
+            self._marked_timer.cancel()
+            self.destroy_timer(self._marked_timer)
+            self._marked_timer = None
+        marked, self._marked = self._marked, None
+        self.demonstrating = False
+        if marked is None:
+            return
+        memory = self.learner.with_demonstration(marked.demonstration_id, marked.recorder, marked.end_ns)
+        added = len(memory) - len(self.memory)
+        if self._commit(memory):
+            self._publish_mark(DemonstrationEvent.STOP, marked, added)
+            self._publish_status()
+            self.get_logger().info(f"demonstration {marked.demonstration_id} ({marked.reason}): "
+                                   f"{added} datapoints added")
+
+    def _publish_mark(self, event: int, marked: MarkedDemonstration, datapoints: int = 0) -> None:
+        msg = DemonstrationEvent(event=event, demonstration_id=marked.demonstration_id,
+                                 datapoints=datapoints, reason=marked.reason)
+        set_time(msg.start_stamp, marked.start_ns)
+        if marked.end_ns is not None:
+            set_time(msg.end_stamp, marked.end_ns)
+        self.demonstration_publisher.publish(msg)
 
     # Critique -----------------------------------------------------------------------------
 
