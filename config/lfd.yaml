@@ -105,6 +105,37 @@ critic:
     # Every accepted critique is appended here (JSON Lines, lfd_critic/critique_log.py).
     critique_log: ~/.ros/lfd/critiques.jsonl
 
+# The critique page (lfd_critic/page_node.py): a person's browser critique, demonstration marks
+# and stop button, through the critic's and learner's interfaces only.
+page:
+  ros__parameters:
+    # 127.0.0.1 serves this machine only; for a person next to the robot on another device, set
+    # 0.0.0.0 (the page has no authentication: use it on a network you trust).
+    host: 127.0.0.1
+    port: 8080
+    critic: /critic
+    learner: /learner
+    # s between looks at the critic's episodes: how late a new episode shows on the page.
+    poll_period: 0.5
+    # s to wait for an answer; a critique waits for the critic, which waits for the learner
+    # (its learner_timeout, 5 s).
+    call_timeout: 15.0
+    # Calls to the graph under way at once; beyond, requests are refused (429), so a flood of
+    # requests cannot pile up calls on the critic or learner.
+    max_calls: 8
+    # The file whose simulator section gives the world drawn (bounds, interception distance).
+    world_parameters: config/lfd.yaml
+
+# The scene for Foxglove or RViz (lfd_critic/scene_node.py, config/foxglove_layout.json).
+scene:
+  ros__parameters:
+    # Poses kept per trail outside episodes (20 s at 25 Hz); within one, from its start.
+    trail_length: 500
+    # Hz of steady time: a view needs no more, and a lockstep run is not slowed by it.
+    publish_rate: 10.0
+    critic: /critic
+    world_parameters: config/lfd.yaml
+
 # The automated critic's thresholds (lfd_critic/auto_critic.py explains each rule). No node has
 # this name: `teach auto` and the headless experiment read the section from this file.
 # Step counts are control steps (25 Hz: 0.04 s each).

@@ -9,6 +9,7 @@ from __future__ import annotations
 import array
 import dataclasses
 import json
+import math
 import shutil
 import signal
 import subprocess
@@ -37,12 +38,19 @@ from lfd_bag.schema import (
     qos_profiles_to_yaml,
     type_hash,
 )
+from lfd_critic.episode import EpisodeRecord
+from lfd_critic.scene import scene
+from lfd_critic.scene_node import marker
+from lfd_learner.command import Command
+from lfd_learner.controller import Step
+from lfd_sim.world import Bounds, InitialCondition, Outcome
 from mcap.reader import make_reader
 from mcap_ros2.decoder import DecoderFactory
 from nav_msgs.msg import Odometry
 from rclpy.serialization import serialize_message
 from rosbags.highlevel import AnyReader
 from rosgraph_msgs.msg import Clock
+from visualization_msgs.msg import MarkerArray
 
 from lfd_msgs.msg import Decision, EpisodeEvent
 
@@ -62,6 +70,7 @@ TOPICS = {
     "/clock": ("rosgraph_msgs/msg/Clock", [BEST_EFFORT]),
     "/decision": ("lfd_msgs/msg/Decision", [RELIABLE]),
     "/episode": ("lfd_msgs/msg/EpisodeEvent", [LATCHED]),
+    "/scene": ("visualization_msgs/msg/MarkerArray", [RELIABLE]),
 }
 START_NS = 1_700_000_000_123_456_789
 
@@ -97,12 +106,35 @@ def sample(topic: str, i: int) -> Any:
         message.distance = [0.5 * i, 1e300]
         message.command.linear.x, message.command.angular.z = 0.4, -0.7
         return message
+    if topic == "/scene":
+        return scene_sample(i, t)
     message = EpisodeEvent(event=EpisodeEvent.END, episode_id=7 + i, phase="critique")
     message.initial_condition.set, message.initial_condition.index = "critiq", 4 + i
     message.initial_condition.ball_vx, message.initial_condition.robot_theta = -0.5, 3.0
     message.outcome = EpisodeEvent.OUTCOME_OUT_OF_BOUNDS
     message.start_stamp, message.end_stamp, message.steps = stamp(START_NS), stamp(t), 250 + i
     return message
+
+
+def scene_sample(i: int, t: int) -> MarkerArray:
+    """The scene node's markers (scene_node.marker of scene.scene): trails, heading, circle, bounds
+    and a critiqued path coloured per segment; the fields it leaves alone set too."""
+    steps = 3 + i
+    stamps = [t + k * 40_000_000 for k in range(steps + 1)]
+    decisions = tuple(Step(stamps[k], k, np.zeros(6), Command(0.0, 0.0), (k,), (0.5,)) for k in range(steps))
+    record = EpisodeRecord(
+        episode_id=7, phase="critique", initial=InitialCondition(2.0, 1.0, -0.5, 0.0),
+        outcome=Outcome.SUCCESS, start_ns=stamps[0], end_ns=stamps[-1], steps=steps,
+        stamps_ns=np.array(stamps), robot=np.array([[0.1 * k, 0.05 * k, 0.2] for k in range(steps + 1)]),
+        ball=np.array([[2.0 - 0.1 * k, 1.0] for k in range(steps + 1)]), decisions=decisions)
+    labels = np.array([0.0, 1.0] + [math.nan] * (steps - 2))
+    shapes = scene(Bounds(0.0, 5.0, -5.0, 5.0), 0.3, [(0.1 * k, 0.0, 0.1 * k) for k in range(i + 2)],
+                   [(2.0 - 0.1 * k, 1.0) for k in range(i + 2)], (record, labels))
+    markers = [marker(shape, k, "odom", t) for k, shape in enumerate(shapes)]
+    markers[0].text, markers[0].lifetime.sec, markers[0].frame_locked = f"scene {i}", 2, True
+    markers[1].mesh_resource, markers[1].texture.format = "package://lfd/robot.dae", "png"
+    markers[1].texture.data = [137, 80, 78, 71, i]
+    return MarkerArray(markers=markers)
 
 
 def samples(count: int) -> list[tuple[str, Any, int, int]]:
@@ -135,7 +167,7 @@ def plain(value: Any) -> Any:
         return {name: plain(getattr(value, name)) for name in value.__slots__}
     if isinstance(value, dict):
         return {key: plain(item) for key, item in value.items()}
-    if isinstance(value, (list, tuple, array.array, np.ndarray)):
+    if isinstance(value, (list, tuple, array.array, np.ndarray, bytes)):  # mcap_ros2: uint8[] as bytes
         return [plain(item) for item in value]
     if isinstance(value, np.generic):
         return value.item()
@@ -271,7 +303,7 @@ def test_mcap_records_are_rosbag2s(bag: tuple[Path, list]) -> None:
         assert rosbag2.name == "rosbag2"
         serialized = yaml.safe_load(rosbag2.metadata["serialized_metadata"])
         assert serialized["version"] == 9
-        assert serialized["message_count"] == 20
+        assert serialized["message_count"] == 24
 
 
 def test_odometry_schema_has_rosbag2s_layout() -> None:

@@ -1,3 +1,5 @@
+from pathlib import Path
+
 from setuptools import find_packages, setup
 
 package_name = "lfd_critic"
@@ -9,6 +11,7 @@ setup(
     data_files=[
         ("share/ament_index/resource_index/packages", [f"resource/{package_name}"]),
         (f"share/{package_name}", ["package.xml"]),
+        (f"share/{package_name}/web", sorted(str(p) for p in Path("web").iterdir())),
     ],
     install_requires=["setuptools"],
     zip_safe=True,
@@ -20,6 +23,8 @@ setup(
         "console_scripts": [
             f"critic = {package_name}.critic_node:main",
             f"teach = {package_name}.cli:main",
+            f"page = {package_name}.page_node:main",
+            f"scene = {package_name}.scene_node:main",
         ]
     },
 )
