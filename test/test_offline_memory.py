@@ -274,6 +274,9 @@ def test_marked_demonstrations_segment_the_bag(tmp_path: Path) -> None:
     expected = Memory.from_demonstrations([(d, by_hand(first, end)) for d, first, end in marks])
     assert len(expected) == 25 + 25
     assert (tmp_path / "memory.npz").read_bytes() == memory_bytes(expected)
+    # The learner's memory, rebuilt: the same (the bag has no status to check it against).
+    assert offline("rebuild", tmp_path / "bag", "-o", tmp_path / "rebuilt.npz") == 0
+    assert (tmp_path / "rebuilt.npz").read_bytes() == memory_bytes(expected)
 
 
 # Critiques and decisions --------------------------------------------------------------------

@@ -8,13 +8,14 @@ and a fresh learner with it then drives and intercepts the ball at least once.
 
 from __future__ import annotations
 
+import subprocess
 import sys
 import time
 from pathlib import Path
 
 from lfd_bag.offline_cli import main as offline
 from lfd_bag.recording import RecordedDemonstration, read_recording
-from lfd_experiment.graph import NodeProcess, node_process, ros_arguments
+from lfd_experiment.graph import NodeProcess, executable_path, node_process, ros_arguments
 from lfd_learner.controller_node import EPISODE_QOS
 from lfd_learner.memory_file import load_memory
 from ros_helpers import call_service, spinning_node, wait_for
@@ -30,6 +31,12 @@ TIMEOUT = 60.0
 CONDITIONS = [(2.5, 0.8, -0.4, 0.0), (2.5, -0.8, -0.4, 0.0), (2.0, 1.4, -0.2, -0.2),
               (2.0, -1.4, -0.2, 0.2), (3.0, 0.3, -0.5, 0.1), (1.8, 1.0, 0.0, -0.3)]
 STOPPED_BY_HAND = 5  # the last demonstration the person ends with `teach demo stop`
+
+
+def teach(*args: str) -> subprocess.CompletedProcess[str]:
+    """The `teach` executable, as `ros2 run lfd_critic teach` finds it."""
+    return subprocess.run([str(executable_path("lfd_critic", "teach")), *args], capture_output=True,
+                          text=True, timeout=120)
 
 
 def condition(ball: tuple[float, float, float, float]) -> InitialCondition:
@@ -93,13 +100,19 @@ def test_a_teleop_demonstrates_marked_runs_and_the_learner_intercepts(
         time.sleep(3.5)  # one discovery announcement period: every reader matched (graph.py)
 
         for k, ball in enumerate(CONDITIONS):
-            answer = call_service(demonstrate, SetBool.Request(data=True), TIMEOUT)
-            assert answer.success and answer.message.endswith("starts with the next episode"), answer.message
+            if k == 0:
+                assert teach("demo", "start").stdout.endswith("starts with the next episode\n")
+            else:
+                answer = call_service(demonstrate, SetBool.Request(data=True), TIMEOUT)
+                assert answer.success and answer.message.endswith("starts with the next episode"), \
+                    answer.message
             # "teacher": a phase the learner neither records nor drives; the mark makes it a demonstration.
             run("teacher", ball, stop_after=1.5 if k == STOPPED_BY_HAND else 0.0)
             assert wait_for(lambda k=k: len(stops()) > k, TIMEOUT), "the demonstration was not added"
         person.stop()
         assert recorder.stop() == 0
+        refused = teach("demo", "stop")  # none runs: the person is told so
+        assert (refused.returncode, refused.stderr) == (1, "teach: no demonstration is running\n")
         stopped = stops()
         assert len(stopped) == len(CONDITIONS)
         reasons = [m.reason for m in stopped]

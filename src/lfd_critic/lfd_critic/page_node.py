@@ -273,8 +273,10 @@ class PageServer:
             try:
                 state["episodes"] = await self._list()
                 state["critic"] = True
-            except (Unavailable, Busy):
+            except Unavailable:
                 state["critic"] = False
+            except Busy:
+                pass  # the person's requests come first; look again at the next poll
             if state != self.state:
                 self.state = state
                 self._push()
