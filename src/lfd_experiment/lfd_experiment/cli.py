@@ -142,8 +142,9 @@ def run_study(args: argparse.Namespace, chosen: list[Configuration], pool: Pool,
     failures: dict[str, str] = {}
     runs_time = 0.0
     bar = progress_bar(len(calls), "run")
+    outcomes = pool.run(calls)
     try:
-        for key, outcome, seconds in pool.run(calls):
+        for key, outcome, seconds in outcomes:
             bar.update()
             runs_time += seconds
             group, seed = key.rsplit("/seed-", 1)
@@ -156,9 +157,10 @@ def run_study(args: argparse.Namespace, chosen: list[Configuration], pool: Pool,
             else:
                 results[group][int(seed)] = outcome
             bar.set_postfix_str(f"{len(failures)} failed" if failures else key, refresh=False)
-    except KeyboardInterrupt:
+    except KeyboardInterrupt:  # the runs not yet started are cancelled, the running ones end
         bar.write("interrupted: the report has the runs that finished")
     finally:
+        outcomes.close()
         bar.close()
     for key in calls:
         group, seed = key.rsplit("/seed-", 1)
