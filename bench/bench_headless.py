@@ -1,12 +1,13 @@
 """How fast the protocol runs headless, and where a step's time goes: prints figures, asserts nothing.
 
 1. One seed (the stored condition sets, the whole protocol): wall and CPU seconds of the episode
-   loop, in this process; median and range over repeats. Goal: at most 10 s.
-2. Where the time goes: the same run with a timer around each part of the loop (the world's
-   step, the measured inputs, the learner's observation, nearest-neighbour lookups and command,
-   the teacher's step, recording demonstrations, the critic's assessment, critique updates),
-   in microseconds per control step and as a share of the loop. The timers add about a
-   microsecond per part and step; the loop's own figure is the uninstrumented one of 1.
+   loop, in this process; median and range over repeats. Goal: at most 10 s. On a machine other
+   work shares, the CPU seconds are what the loop takes on an idle one.
+2. Where the time goes: the same run with a CPU timer (this thread's) around each part of the
+   loop (the world's step, the measured inputs, the controllers' steps with their observations
+   and the learner's nearest-neighbour lookups, recording demonstrations, the critic's
+   assessment, critique updates), in microseconds per control step and as a share of the loop.
+   The timers add a microsecond or two per part and step; the loop's own figure is 1's.
 3. Five seeds (`experiment sweep --seeds 1 2 3 4 5`, the whole command as a user runs it, in a
    process) with --jobs 1 and with --jobs 2: wall seconds and the speed-up. Goal: under 60 s
    on 2 cores.
@@ -53,13 +54,10 @@ def one_seed(runs: Path, name: str) -> tuple[float, float, int]:
     """(wall s, CPU s, steps) of one run's episode loop, in this process."""
     directory = runs / name
     directory.mkdir()
-    cpu = time.process_time()
     result = run_once(spec(), directory)
     assert result is not None
     episodes = [json.loads(line) for line in (directory / "episodes.jsonl").read_text().splitlines()]
-    steps = sum(round(e["duration"] * 25) for e in episodes)
-    # run_once's CPU includes the report and plots; the loop's share is its wall share of it
-    return result.wall_time_s, time.process_time() - cpu, steps
+    return result.wall_time_s, result.cpu_time_s, sum(round(e["duration"] * 25) for e in episodes)
 
 
 class Timers:
@@ -74,11 +72,11 @@ class Timers:
         ns = self.ns
 
         def timed(*args, **kwargs):
-            start = time.perf_counter_ns()
+            start = time.thread_time_ns()
             try:
                 return original(*args, **kwargs)
             finally:
-                ns[part] += time.perf_counter_ns() - start
+                ns[part] += time.thread_time_ns() - start
 
         setattr(owner, attribute, timed)
         self._undo.append(lambda: setattr(owner, attribute, original))
@@ -119,13 +117,16 @@ def where_the_time_goes(runs: Path) -> None:
         print(f"  {name:<58} {ns / steps / 1e3:6.1f} us/step {100 * ns / total:5.1f} %")
 
 
-def command(arguments: list[str]) -> float:
+def command(arguments: list[str], runs: Path) -> tuple[float, float]:
+    """The whole command's wall seconds, and its runs' CPU seconds added up (sweep.json)."""
     started = time.perf_counter()
-    result = subprocess.run([sys.executable, "-m", "lfd_experiment.cli", *arguments], cwd=REPO,
-                            stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
+    result = subprocess.run([sys.executable, "-m", "lfd_experiment.cli", *arguments, "--runs", str(runs),
+                             "--name", "s"], cwd=REPO, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE,
+                            text=True)
     if result.returncode != 0:
         raise SystemExit(f"bench: {' '.join(arguments)} failed:\n{result.stderr}")
-    return time.perf_counter() - started
+    wall = time.perf_counter() - started
+    return wall, json.loads((runs / "s" / "sweep.json").read_text())["runs_cpu_s"]
 
 
 def main() -> None:
@@ -144,26 +145,32 @@ def main() -> None:
             cpus.append(cpu)
         print(f"one seed headless (stored sets, {steps} steps), median of {options.repeats}: episode loop "
               f"{statistics.median(walls):.1f} s wall [{min(walls):.1f} .. {max(walls):.1f}] = "
-              f"{statistics.median(walls) / steps * 1e6:.0f} us/step; the run with its report "
-              f"{statistics.median(cpus):.1f} s CPU (goal: at most 10 s)")
+              f"{statistics.median(walls) / steps * 1e6:.0f} us/step, {statistics.median(cpus):.1f} s CPU "
+              f"[{min(cpus):.1f} .. {max(cpus):.1f}] = {statistics.median(cpus) / steps * 1e6:.0f} us/step "
+              "(goal: at most 10 s)")
         where_the_time_goes(runs)
         if not options.skip_seeds:
             seeds = ["--seeds", "1", "2", "3", "4", "5"]
-            serial = [command(["sweep", *seeds, "--jobs", "1", "--runs", str(runs / f"s1-{k}")])
+            serial = [command(["sweep", *seeds, "--jobs", "1"], runs / f"s1-{k}")[0]
                       for k in range(options.repeats)]
-            pooled = [command(["sweep", *seeds, "--jobs", "2", "--runs", str(runs / f"s2-{k}")])
+            pooled = [command(["sweep", *seeds, "--jobs", "2"], runs / f"s2-{k}")
                       for k in range(options.repeats)]
+            walls = [wall for wall, _ in pooled]
+            cpu = statistics.median(cpu for _, cpu in pooled)
             print(f"5 seeds (experiment sweep, the whole command), median of {options.repeats}: --jobs 1 "
-                  f"{statistics.median(serial):.1f} s, --jobs 2 {statistics.median(pooled):.1f} s "
-                  f"[{min(pooled):.1f} .. {max(pooled):.1f}], speed-up "
-                  f"{statistics.median(serial) / statistics.median(pooled):.2f}x (goal: under 60 s)")
+                  f"{statistics.median(serial):.1f} s, --jobs 2 {statistics.median(walls):.1f} s "
+                  f"[{min(walls):.1f} .. {max(walls):.1f}], speed-up "
+                  f"{statistics.median(serial) / statistics.median(walls):.2f}x (goal: under 60 s); the runs "
+                  f"took {cpu:.1f} s CPU, {cpu / 2:.1f} s per core")
         if not options.skip_compare:
-            command(["compare", "--seeds", "1", "2", "3", "4", "5", "--methods", "paper", "--runs",
-                     str(runs / "compare"), "--name", "c"])
+            subprocess.run([sys.executable, "-m", "lfd_experiment.cli", "compare", "--seeds", "1", "2", "3",
+                            "4", "5", "--methods", "paper", "--runs", str(runs / "compare"), "--name", "c"],
+                           cwd=REPO, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, check=True)
             document = json.loads((runs / "compare" / "c" / "compare.json").read_text())
             print(f"experiment compare, 5 seeds x 2 teachers + the oracle on {document['where']}: "
                   f"{document['wall_time_s']:.1f} s wall, the runs' own times add up to "
-                  f"{document['runs_time_s']:.1f} s: speed-up {document['speedup']:.2f}x")
+                  f"{document['runs_time_s']:.1f} s ({document['runs_cpu_s']:.1f} s CPU): speed-up "
+                  f"{document['speedup']:.2f}x")
 
 
 if __name__ == "__main__":

@@ -127,10 +127,10 @@ def check_seeds(seeds: list[int]) -> None:
 
 def run_study(args: argparse.Namespace, chosen: list[Configuration], pool: Pool, directory: Path,
               oracle: bool) -> tuple[dict[str, dict[int, RunResult]], dict[str, dict[int, float]],
-                                     dict[str, str], float]:
+                                     dict[str, str], dict[str, float]]:
     """Every configuration on every seed (and the oracle on every seed's sets) over the pool:
     the results by configuration and seed, the oracle's success by set and seed, the failures
-    (run key: reason), and the runs' own times added up."""
+    (run key: reason), and the runs' own wall and CPU times added up."""
     calls = {f"{c.key}/seed-{seed}": (run_task, (spec(args, c, seed), directory / c.key / f"seed-{seed}"))
              for c in chosen for seed in args.seeds}
     if oracle:
@@ -140,13 +140,14 @@ def run_study(args: argparse.Namespace, chosen: list[Configuration], pool: Pool,
     results: dict[str, dict[int, RunResult]] = {c.key: {} for c in chosen}
     oracle_results: dict[str, dict[int, float]] = {"critiq": {}, "test": {}}
     failures: dict[str, str] = {}
-    runs_time = 0.0
+    runs_time = runs_cpu = 0.0
     bar = progress_bar(len(calls), "run")
     outcomes = pool.run(calls)
     try:
-        for key, outcome, seconds in outcomes:
+        for key, outcome, seconds, cpu in outcomes:
             bar.update()
             runs_time += seconds
+            runs_cpu += cpu
             group, seed = key.rsplit("/seed-", 1)
             if isinstance(outcome, BaseException):
                 failures[key] = f"{type(outcome).__name__}: {outcome}"
@@ -167,7 +168,8 @@ def run_study(args: argparse.Namespace, chosen: list[Configuration], pool: Pool,
         finished = int(seed) in (oracle_results["test"] if group == "oracle" else results[group])
         if not finished and key not in failures:
             failures[key] = "not run: interrupted"
-    return results, oracle_results, dict(sorted(failures.items())), runs_time
+    return results, oracle_results, dict(sorted(failures.items())), {
+        "runs_time_s": round(runs_time, 1), "runs_cpu_s": round(runs_cpu, 1)}
 
 
 def open_pool(args: argparse.Namespace) -> Pool:
@@ -181,7 +183,7 @@ def command_compare(args: argparse.Namespace) -> int:
     with open_pool(args) as pool:
         directory = new_run_directory(args.runs, args.name, "compare")
         started = time.monotonic()
-        results, oracle, failures, runs_time = run_study(args, chosen, pool, directory, oracle=True)
+        results, oracle, failures, times = run_study(args, chosen, pool, directory, oracle=True)
         wall = time.monotonic() - started
         where = pool.where
     figures = [ConfigurationFigures.of(c.key, results[c.key]) for c in chosen if results[c.key]]
@@ -191,11 +193,12 @@ def command_compare(args: argparse.Namespace) -> int:
              "teacher profile": {c.teacher: teachers[c.teacher].about for c in chosen}}
     info = {"name": directory.name, "command": "experiment " + shlex.join(args.argv), "seeds": args.seeds,
             "conditions": args.conditions or "all", "where": where, "runs": len(chosen) * len(args.seeds),
-            "wall_time_s": round(wall, 1), "runs_time_s": round(runs_time, 1),
-            "speedup": round(runs_time / wall, 2) if wall > 0 else None}
+            "wall_time_s": round(wall, 1), **times,
+            "speedup": round(times["runs_time_s"] / wall, 2) if wall > 0 else None}
     write_comparison(directory, figures, oracle, info, about, failures)
     print(f"{directory}/compare.md")
-    print(f"{info['runs']} runs in {wall:.0f} s on {where}; their own times add up to {runs_time:.0f} s"
+    print(f"{info['runs']} runs in {wall:.0f} s on {where}; their own times add up to "
+          f"{times['runs_time_s']:.0f} s ({times['runs_cpu_s']:.0f} s CPU)"
           + (f"; {len(failures)} failed" if failures else ""))
     return 1 if failures else 0
 
@@ -205,7 +208,9 @@ def command_sweep(args: argparse.Namespace) -> int:
     chosen = configurations(args, [args.method], [args.teacher])
     with open_pool(args) as pool:
         directory = new_run_directory(args.runs, args.name, "sweep")
-        results, _, failures, _ = run_study(args, chosen, pool, directory, oracle=False)
+        started = time.monotonic()
+        results, _, failures, times = run_study(args, chosen, pool, directory, oracle=False)
+        wall = time.monotonic() - started
     for key, reason in failures.items():
         print(f"{directory / key}: {reason}", file=sys.stderr)
     if failures:
@@ -220,7 +225,8 @@ def command_sweep(args: argparse.Namespace) -> int:
                                    "values": {str(s): v for s, v in figures.values[name].items()}}
                             for name in figures.values},
                 "targets_met": {target: sum(r.results.targets()[target] for r in per_seed.values())
-                                for target in targets}}
+                                for target in targets},
+                "wall_time_s": round(wall, 1), **times}
     write_atomically(directory / "sweep.json", json.dumps(document, indent=2))
     text = sweep_markdown(document, args.seeds)
     write_atomically(directory / "sweep.md", text)

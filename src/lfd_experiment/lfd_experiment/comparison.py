@@ -154,9 +154,10 @@ def markdown(document: Mapping, about: Mapping[str, Mapping[str, str]], failures
     """compare.md: the tables of compare.json, for people."""
     configurations = document["configurations"]
     out = [f"# Critique study {document['name']}", "",
-           f"`{document['command']}`: seeds {', '.join(map(str, document['seeds']))}, "
-           f"{document['runs']} runs on {document['where']} in {document['wall_time_s']:.0f} s "
-           f"(the runs' own times add up to {document['runs_time_s']:.0f} s).", "",
+           f"`{document['command']}`: seeds {', '.join(map(str, document['seeds']))}; "
+           f"{document['runs']} runs and the oracle on {document['where']} in "
+           f"{document['wall_time_s']:.0f} s (their own times add up to "
+           f"{document['runs_time_s']:.0f} s).", "",
            "Mean ± sd over seeds (sample sd); in brackets the " + INTERVAL + ". Success is percent "
            "of the set's conditions intercepted; I_test is never critiqued.", ""]
     if failures:

@@ -27,18 +27,18 @@ class PoolError(RuntimeError):
 Outcome = Any  # a run's result, or the exception it raised
 
 
-def timed(function: Callable[..., Any], *arguments: Any) -> tuple[Any, float]:
-    """function(*arguments) and the seconds it took, where it ran."""
-    started = time.perf_counter()
-    return function(*arguments), time.perf_counter() - started
+def timed(function: Callable[..., Any], *arguments: Any) -> tuple[Any, float, float]:
+    """function(*arguments), and the wall and CPU seconds it took where it ran."""
+    started, cpu = time.perf_counter(), time.process_time()
+    return function(*arguments), time.perf_counter() - started, time.process_time() - cpu
 
 
 Calls = Mapping[str, tuple[Callable[..., Any], tuple[Any, ...]]]  # key -> (function, arguments)
 
 
 class Pool:
-    """Runs function(*arguments) for every key of a mapping; (key, outcome, seconds it took) as
-    they finish (seconds 0 for a failure)."""
+    """Runs function(*arguments) for every key of a mapping; (key, outcome, wall s, CPU s it
+    took) as they finish (0 for a failure)."""
 
     def __init__(self, jobs: int, scheduler: str | None = None, preload: tuple[str, ...] = ()) -> None:
         """Raises PoolError: jobs below 1, or the scheduler cannot be reached."""
@@ -60,7 +60,7 @@ class Pool:
             return f"Dask scheduler {self._client.scheduler.address}"
         return f"{self.jobs} process{'es' if self.jobs > 1 else ''}"
 
-    def run(self, calls: Calls) -> Iterator[tuple[str, Outcome, float]]:
+    def run(self, calls: Calls) -> Iterator[tuple[str, Outcome, float, float]]:
         if self._client is not None:
             yield from self._run_dask(calls)
         elif self._executor is not None:
@@ -69,7 +69,7 @@ class Pool:
             try:
                 for future in as_completed(futures):
                     error = future.exception()
-                    yield futures[future], *((error, 0.0) if error is not None else future.result())
+                    yield futures[future], *((error, 0.0, 0.0) if error is not None else future.result())
             finally:
                 for future in futures:
                     future.cancel()
@@ -78,10 +78,10 @@ class Pool:
                 try:
                     outcome = timed(function, *arguments)
                 except Exception as error:  # a run's failure is its outcome
-                    outcome = (error, 0.0)
+                    outcome = (error, 0.0, 0.0)
                 yield key, *outcome
 
-    def _run_dask(self, calls: Calls) -> Iterator[tuple[str, Outcome, float]]:
+    def _run_dask(self, calls: Calls) -> Iterator[tuple[str, Outcome, float, float]]:
         from distributed import as_completed as dask_completed
 
         futures = {self._client.submit(timed, function, *arguments, pure=False, key=f"lfd-{key}"): key
@@ -89,7 +89,7 @@ class Pool:
         try:
             for future in dask_completed(list(futures), loop=self._client.loop):
                 if future.status == "error":
-                    yield futures[future], future.exception(), 0.0
+                    yield futures[future], future.exception(), 0.0, 0.0
                 else:
                     yield futures[future], *future.result()
         finally:

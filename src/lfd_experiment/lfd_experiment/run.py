@@ -48,6 +48,7 @@ class RunResult:
     results: Results
     memory_size: int  # datapoints in the final memory
     wall_time_s: float  # the episode loop's
+    cpu_time_s: float  # the episode loop's, of this process (ros: not the nodes')
 
 
 def condition_sets(spec: RunSpec, world: WorldConfig, directory: Path) -> dict[str, list[InitialCondition]]:
@@ -108,7 +109,7 @@ def run_once(spec: RunSpec, directory: Path, progress: Progress | None = None) -
         graph = RosGraph(directory, parameters, record=spec.record)
     else:
         graph = HeadlessGraph(parameters)
-    started = time.monotonic()
+    started, cpu = time.monotonic(), time.process_time()
     interrupted = False
     try:
         run_protocol(graph, sets, critic, config, progress, on_episode)
@@ -121,13 +122,14 @@ def run_once(spec: RunSpec, directory: Path, progress: Progress | None = None) -
             graph.close()
         else:
             save_memory(graph.memory, directory / "memory.npz")
-    wall = time.monotonic() - started
+    wall, cpu = time.monotonic() - started, time.process_time() - cpu
     memory_file = directory / "memory.npz"
     memory_size = len(load_memory(memory_file)) if memory_file.exists() else 0
     run_info = {"name": directory.name, "mode": spec.mode, "method": spec.configuration.method,
                 "teacher": spec.configuration.teacher, "seed": config.seed,
                 "conditions": {name: len(sets[name]) for name in sets}, "episodes": len(episodes),
-                "memory_size": memory_size, "wall_time_s": round(wall, 1), "interrupted": interrupted}
+                "memory_size": memory_size, "wall_time_s": round(wall, 1),
+                "cpu_time_s": round(cpu, 1), "interrupted": interrupted}
     try:
         results = summarize(episodes, config.test_every)
     except IncompleteRun as error:
@@ -136,7 +138,7 @@ def run_once(spec: RunSpec, directory: Path, progress: Progress | None = None) -
         return None
     draw_examples(episodes, records, critic, directory / "examples")
     write_report(directory, results, run_info)
-    return RunResult(results, memory_size, wall)
+    return RunResult(results, memory_size, wall, cpu)
 
 
 def run_task(spec: RunSpec, directory: Path) -> RunResult:
