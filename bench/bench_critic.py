@@ -35,8 +35,8 @@ from geometry_msgs.msg import PoseStamped
 from lfd_experiment.graph import node_process, ros_arguments
 from lfd_learner.command import Command
 from lfd_learner.controller import Step
-from lfd_learner.controller_node import EPISODE_QOS
 from lfd_learner.messages import decision_msg, to_time
+from lfd_learner.nodes import EVENT_QOS
 from nav_msgs.msg import Odometry
 from rclpy.duration import Duration
 from rclpy.executors import Executor, MultiThreadedExecutor, SingleThreadedExecutor
@@ -136,7 +136,7 @@ def critic_rate(episodes: int, steps: int, first_id: int, log_dir: Path) -> floa
     rclpy.init(context=context)
     node = Node("bench_world", context=context)
     deep = QoSProfile(depth=DEPTH)
-    publishers = {"episode": node.create_publisher(EpisodeEvent, "lfd/episode", EPISODE_QOS),
+    publishers = {"episode": node.create_publisher(EpisodeEvent, "lfd/episode", EVENT_QOS),
                   "odom": node.create_publisher(Odometry, "odom", deep),
                   "ball": node.create_publisher(PoseStamped, "ball", deep),
                   "decision": node.create_publisher(Decision, "lfd/decision", deep)}

@@ -41,12 +41,11 @@ import rclpy
 from geometry_msgs.msg import PoseStamped, TwistStamped
 from lfd_experiment.graph import node_process, ros_arguments
 from lfd_learner.command import Command
-from lfd_learner.controller_node import INPUT_QOS
-from lfd_learner.learner_node import STATUS_QOS
 from lfd_learner.memory import Memory, Trajectory
 from lfd_learner.memory_file import save_memory
 from lfd_learner.messages import to_ns, to_time
 from lfd_learner.nearest_neighbour import ScaledNearestNeighbour, brute_force_nearest
+from lfd_learner.nodes import INPUT_QOS, STATUS_QOS
 from lfd_learner.policy import NearestNeighbourPolicy
 from nav_msgs.msg import Odometry
 from rclpy.experimental.events_executor import EventsExecutor

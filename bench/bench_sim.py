@@ -39,7 +39,7 @@ import rclpy
 from lfd_experiment.graph import NodeProcess, executable_path, node_process, ros_arguments
 from lfd_learner.command import Command
 from lfd_learner.controller import Controller
-from lfd_learner.controller_node import EPISODE_QOS
+from lfd_learner.nodes import EVENT_QOS
 from lfd_sim.initial_conditions import load
 from lfd_sim.parameter_file import node_parameters
 from lfd_sim.teacher import TeacherPolicy, TeacherRules
@@ -139,7 +139,7 @@ class Driver:
         self.executor = SingleThreadedExecutor()
         self.executor.add_node(self.node)
         self.ends: dict[int, EpisodeEvent] = {}
-        self.node.create_subscription(EpisodeEvent, "lfd/episode", self._on_event, EPISODE_QOS)
+        self.node.create_subscription(EpisodeEvent, "lfd/episode", self._on_event, EVENT_QOS)
         self.reset_client = self.node.create_client(Reset, "/simulator/reset")
 
     def _on_event(self, msg: EpisodeEvent) -> None:

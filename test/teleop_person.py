@@ -18,8 +18,8 @@ import time
 
 import rclpy
 from geometry_msgs.msg import PoseStamped, Twist
-from lfd_learner.controller_node import EPISODE_QOS
 from lfd_learner.geometry import yaw_from_quaternion
+from lfd_learner.nodes import EVENT_QOS
 from nav_msgs.msg import Odometry
 from rclpy.executors import ExternalShutdownException
 from rclpy.node import Node
@@ -34,7 +34,7 @@ class Person(Node):
         super().__init__("teleop_twist_keyboard")
         self.speed, self.turn, self.reaction = speed, turn, reaction
         self.publisher = self.create_publisher(Twist, "cmd_vel", 10)
-        self.create_subscription(EpisodeEvent, "lfd/episode", self._on_episode, EPISODE_QOS)
+        self.create_subscription(EpisodeEvent, "lfd/episode", self._on_episode, EVENT_QOS)
         self.create_subscription(Odometry, "odom", self._on_odom, 10)
         self.create_subscription(PoseStamped, "ball", self._on_ball, 10)
         self.robot: tuple[float, float, float] | None = None

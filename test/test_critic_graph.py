@@ -16,7 +16,6 @@ from pathlib import Path
 import matplotlib.image
 import numpy as np
 import pytest
-from lfd_critic.critic_node import CRITIQUE_QOS
 from lfd_critic.critique_log import read_log
 from lfd_critic.plot import AXES_RECT, BAD, GOOD
 from lfd_experiment.graph import (
@@ -27,10 +26,9 @@ from lfd_experiment.graph import (
     ros_arguments,
     wait_for_endpoints,
 )
-from lfd_learner.controller_node import EPISODE_QOS
-from lfd_learner.learner_node import STATUS_QOS
 from lfd_learner.memory_file import load_memory
 from lfd_learner.messages import to_ns
+from lfd_learner.nodes import EVENT_QOS, STATUS_QOS
 from matplotlib.colors import to_rgb
 from rclpy.node import Node
 from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
@@ -124,12 +122,12 @@ def graph(tmp_path_factory: pytest.TempPathFactory) -> Iterator[Graph]:
         with spinning_node("critic_graph_test") as node:
             graph = Graph(node, processes, memory_file, log_file, directory)
             node.create_subscription(EpisodeEvent, "lfd/episode", lambda m: m.event == EpisodeEvent.END
-                                     and graph.ends.setdefault(m.episode_id, m), EPISODE_QOS)
+                                     and graph.ends.setdefault(m.episode_id, m), EVENT_QOS)
             trace = graph.decisions
             node.create_subscription(Decision, "lfd/decision", lambda m: trace[m.episode_id].append(m),
                                      QoSProfile(history=HistoryPolicy.KEEP_ALL,
                                                 reliability=ReliabilityPolicy.RELIABLE))
-            node.create_subscription(CritiqueMsg, "lfd/critique", graph.critiques.append, CRITIQUE_QOS)
+            node.create_subscription(CritiqueMsg, "lfd/critique", graph.critiques.append, EVENT_QOS)
             node.create_subscription(MemoryStatus, "lfd/memory", graph.status.append, STATUS_QOS)
             for service_type, name in ((Reset, "/simulator/reset"), (Critique, "/critic/critique"),
                                        (ApplyCritique, "/learner/apply_critique")):

@@ -14,11 +14,10 @@ import numpy as np
 import pytest
 from critic_records import DT_NS, decisions_at
 from geometry_msgs.msg import PoseStamped
-from lfd_critic.critic_node import CRITIQUE_QOS
 from lfd_experiment.graph import node_process, ros_arguments
-from lfd_learner.controller_node import EPISODE_QOS
 from lfd_learner.geometry import quaternion_from_yaw, yaw_from_quaternion
 from lfd_learner.messages import decision_msg, to_ns, to_time
+from lfd_learner.nodes import EVENT_QOS
 from nav_msgs.msg import Odometry
 from rclpy.node import Node
 from rclpy.qos import QoSProfile
@@ -100,7 +99,7 @@ def world(node_processes: list, tmp_path: Path, log_path: Path) -> Iterator[Worl
     arguments = ros_arguments([REPO / "config" / "lfd.yaml"], parameters, node_name="critic")
     node_processes.append(node_process("lfd_critic", "critic", arguments=arguments, log_dir=tmp_path).start())
     with spinning_node("critic_test") as node:
-        world = World(node, node.create_publisher(EpisodeEvent, "lfd/episode", EPISODE_QOS),
+        world = World(node, node.create_publisher(EpisodeEvent, "lfd/episode", EVENT_QOS),
                       node.create_publisher(Odometry, "odom", DEEP),
                       node.create_publisher(PoseStamped, "ball", DEEP),
                       node.create_publisher(Decision, "lfd/decision", DEEP))
@@ -221,7 +220,7 @@ def test_a_critique_nobody_can_apply_changes_nothing(world: World, log_path: Pat
     # Published critiques are transient local: a subscriber that joins now gets every one. After
     # it matched, a wait (bounded; this can only miss a message, never invent one) finds none.
     received: list[CritiqueMsg] = []
-    subscription = world.node.create_subscription(CritiqueMsg, "lfd/critique", received.append, CRITIQUE_QOS)
+    subscription = world.node.create_subscription(CritiqueMsg, "lfd/critique", received.append, EVENT_QOS)
     assert wait_for(lambda: subscription.get_publisher_count() > 0, TIMEOUT)
     wait_for(lambda: received, 2.0)
     assert received == []

@@ -28,10 +28,9 @@ from geometry_msgs.msg import TwistStamped
 from lfd_critic.plot import BAD
 from lfd_critic.scene import colour
 from lfd_experiment.graph import NodeProcess, node_process, ros_arguments, wait_for_endpoints
-from lfd_learner.controller_node import EPISODE_QOS, INPUT_QOS
-from lfd_learner.learner_node import STATUS_QOS
 from lfd_learner.memory_file import load_memory
 from lfd_learner.messages import command_from_twist, to_ns
+from lfd_learner.nodes import EVENT_QOS, INPUT_QOS, STATUS_QOS
 from rclpy.node import Node
 from ros_helpers import call_service, spinning_node, wait_for
 from visualization_msgs.msg import Marker, MarkerArray
@@ -170,7 +169,7 @@ def graph(tmp_path_factory: pytest.TempPathFactory) -> Iterator[Graph]:
             graph.start_page()
             graph.start("lfd_critic", "scene", world_parameters=str(PARAMETERS), use_sim_time=True)
             node.create_subscription(EpisodeEvent, "lfd/episode", lambda m: m.event == EpisodeEvent.END
-                                     and graph.ends.setdefault(m.episode_id, m), EPISODE_QOS)
+                                     and graph.ends.setdefault(m.episode_id, m), EVENT_QOS)
             node.create_subscription(MemoryStatus, "lfd/memory", graph.statuses.append, STATUS_QOS)
             node.create_subscription(MarkerArray, "lfd/scene", graph.scenes.append, 10)
             node.create_subscription(TwistStamped, "cmd_vel", lambda m: graph.commands.append(

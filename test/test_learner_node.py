@@ -25,15 +25,14 @@ from geometry_msgs.msg import PoseStamped, Twist, TwistStamped
 from lfd_experiment.graph import NodeProcess, node_process, ros_arguments, wait_for_endpoints
 from lfd_learner.command import STOP, Command, Limits
 from lfd_learner.controller import Controller, NonFiniteObservation, Step
-from lfd_learner.controller_node import EPISODE_QOS, INPUT_QOS
 from lfd_learner.critique_update import CritiquedStep, critique_update
 from lfd_learner.demonstration import DemonstrationRecorder
 from lfd_learner.geometry import Pose2D, quaternion_from_yaw
 from lfd_learner.inputs import Inputs, pair
-from lfd_learner.learner_node import STATUS_QOS
 from lfd_learner.memory import OMEGA, Memory, Trajectory, V
 from lfd_learner.memory_file import load_memory, memory_bytes, save_memory
 from lfd_learner.messages import ball_from_msg, command_from_twist, odometry_from_msg, to_ns, to_time
+from lfd_learner.nodes import EVENT_QOS, INPUT_QOS, STATUS_QOS
 from lfd_learner.observations import ObservationTracker
 from lfd_learner.policy import NearestNeighbourPolicy
 from nav_msgs.msg import Odometry as OdometryMsg
@@ -115,7 +114,7 @@ class World:
         self.node = node
         self.stamped = stamped
         self.clock = node.create_publisher(Clock, "/clock", QoSProfile(depth=10))
-        self.episodes = node.create_publisher(EpisodeEvent, "lfd/episode", EPISODE_QOS)
+        self.episodes = node.create_publisher(EpisodeEvent, "lfd/episode", EVENT_QOS)
         self.odom = node.create_publisher(OdometryMsg, "odom", INPUT_QOS)
         self.ball = node.create_publisher(PoseStamped, "ball", INPUT_QOS)
         # (stamp, command) in arrival order; the stamp is None for plain Twist
@@ -283,7 +282,7 @@ def test_a_demonstration_through_the_simulator_becomes_the_memory_file(
     node = world.node
     ends: list[EpisodeEvent] = []
     node.create_subscription(EpisodeEvent, "lfd/episode",
-                             lambda m: ends.append(m) if m.event == EpisodeEvent.END else None, EPISODE_QOS)
+                             lambda m: ends.append(m) if m.event == EpisodeEvent.END else None, EVENT_QOS)
     odometry: dict[int, OdometryMsg] = {}
     balls: dict[int, PoseStamped] = {}
     for kind, topic, store in ((OdometryMsg, "odom", odometry), (PoseStamped, "ball", balls)):
@@ -745,7 +744,7 @@ def test_a_marked_demonstration_next_to_a_real_base_grows_the_memory(
     memory_file = saved_memory(tmp_path, memory)
     start_learner(node_processes, tmp_path, memory_file, follow_episodes=False)
     marks: list[DemonstrationEvent] = []
-    world.node.create_subscription(DemonstrationEvent, "lfd/demonstration", marks.append, EPISODE_QOS)
+    world.node.create_subscription(DemonstrationEvent, "lfd/demonstration", marks.append, EVENT_QOS)
     demonstrate = world.node.create_client(SetBool, "/learner/demonstrate")
     person = world.node.create_publisher(TwistStamped, "cmd_vel", INPUT_QOS)
     world.wait_for_learner()

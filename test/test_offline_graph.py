@@ -34,9 +34,8 @@ from lfd_experiment.graph import (
     wait_for_endpoints,
 )
 from lfd_learner.command import Command
-from lfd_learner.controller_node import EPISODE_QOS
-from lfd_learner.learner_node import STATUS_QOS
 from lfd_learner.messages import command_from_twist, to_ns
+from lfd_learner.nodes import EVENT_QOS, STATUS_QOS
 from rclpy.node import Node
 from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
 from ros_helpers import call_service, spinning_node, wait_for
@@ -119,7 +118,7 @@ def _run_session(node: Node, directory: Path, bag: Path, memory_file: Path,
     statuses: list[MemoryStatus] = []
     node.create_subscription(EpisodeEvent, "lfd/episode",
                              lambda m: ends.append(m) if m.event == EpisodeEvent.END else None,
-                             EPISODE_QOS)
+                             EVENT_QOS)
     node.create_subscription(Decision, "lfd/decision", decisions.append, RECEIVED)
     node.create_subscription(MemoryStatus, "lfd/memory", statuses.append, STATUS_QOS)
     reset = node.create_client(Reset, "/simulator/reset")

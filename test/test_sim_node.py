@@ -26,8 +26,8 @@ import yaml
 from geometry_msgs.msg import PoseStamped, Twist, TwistStamped
 from lfd_experiment.graph import NodeProcess, node_process, ros_arguments
 from lfd_learner.command import STOP, Command
-from lfd_learner.controller_node import COMMAND_QOS, EPISODE_QOS, INPUT_QOS
 from lfd_learner.messages import odometry_from_msg, to_ns, to_time, twist_from_command
+from lfd_learner.nodes import COMMAND_QOS, EVENT_QOS, INPUT_QOS
 from lfd_sim.initial_conditions import load
 from lfd_sim.messages import initial_condition_msg
 from lfd_sim.parameter_file import node_parameters
@@ -113,7 +113,7 @@ class Simulator:
             TwistStamped if self.stamped else Twist, f"{ns}/cmd_vel", COMMAND_QOS)
         self.node.create_subscription(Odometry, f"{ns}/odom", self._on_odometry, INPUT_QOS)
         self.node.create_subscription(PoseStamped, f"{ns}/ball", self._on_ball, INPUT_QOS)
-        self.node.create_subscription(EpisodeEvent, f"{ns}/lfd/episode", self._on_event, EPISODE_QOS)
+        self.node.create_subscription(EpisodeEvent, f"{ns}/lfd/episode", self._on_event, EVENT_QOS)
         self.client = self.node.create_client(Reset, f"{ns}/simulator/reset")
 
     def _on_odometry(self, msg: Odometry) -> None:

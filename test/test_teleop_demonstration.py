@@ -16,8 +16,8 @@ from pathlib import Path
 from lfd_bag.offline_cli import main as offline
 from lfd_bag.recording import RecordedDemonstration, read_recording
 from lfd_experiment.graph import NodeProcess, executable_path, node_process, ros_arguments
-from lfd_learner.controller_node import EPISODE_QOS
 from lfd_learner.memory_file import load_memory
+from lfd_learner.nodes import EVENT_QOS
 from ros_helpers import call_service, spinning_node, wait_for
 from std_srvs.srv import SetBool
 
@@ -72,8 +72,8 @@ def test_a_teleop_demonstrates_marked_runs_and_the_learner_intercepts(
             if msg.event == EpisodeEvent.END:
                 ends[msg.episode_id] = msg
 
-        node.create_subscription(EpisodeEvent, "lfd/episode", on_episode, EPISODE_QOS)
-        node.create_subscription(DemonstrationEvent, "lfd/demonstration", marks.append, EPISODE_QOS)
+        node.create_subscription(EpisodeEvent, "lfd/episode", on_episode, EVENT_QOS)
+        node.create_subscription(DemonstrationEvent, "lfd/demonstration", marks.append, EVENT_QOS)
         reset = node.create_client(Reset, "/simulator/reset")
         demonstrate = node.create_client(SetBool, "/learner/demonstrate")
 

@@ -38,11 +38,11 @@ from collections.abc import Callable, Iterator
 from pathlib import Path
 
 import rclpy
+from lfd_learner.nodes import REPLAY_CLOCK_QOS
 from rclpy.duration import Duration
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 from rclpy.publisher import Publisher
-from rclpy.qos import QoSProfile, ReliabilityPolicy
 from rclpy.time import Time
 from rosgraph_msgs.msg import Clock
 
@@ -50,7 +50,6 @@ from lfd_bag.bag_reader import BagReadError, RawMessage, message_type, read_raw,
 from lfd_bag.qos import publisher_qos
 
 CLOCK_TOPIC = "/clock"
-_CLOCK_QOS = QoSProfile(depth=1, reliability=ReliabilityPolicy.BEST_EFFORT)
 _SLEEP_SLICE_S = 0.05  # longest sleep before looking whether the node was shut down
 _ACK_TIMEOUT = Duration(seconds=5)
 _MESSAGE_TIMES: dict[str, Callable[[RawMessage], int]] = {
@@ -100,7 +99,7 @@ class Player(Node):
         if missing := wanted - set(self._topic_publishers):
             raise PlayerError(f"{self._bag} has no topics {sorted(missing)}")
         self._clock_publisher = (
-            self.create_publisher(Clock, CLOCK_TOPIC, _CLOCK_QOS) if clock else None
+            self.create_publisher(Clock, CLOCK_TOPIC, REPLAY_CLOCK_QOS) if clock else None
         )
 
     def play(self) -> int:

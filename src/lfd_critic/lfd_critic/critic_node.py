@@ -20,7 +20,7 @@ Serves:
                      published, and the learner is not called unless the ranges were valid.
 
 Executors. The critique callback waits for the learner's answer. The node's own callbacks run
-on the events executor (lfd_learner.controller_node.spin), which drains messages about five
+on the events executor (lfd_learner.nodes.spin), which drains messages about five
 times as fast as rclpy's MultiThreadedExecutor (bench/bench_critic.py: about 4600 against 800
 Odometry/s on this project's machines; the node takes in about 1100 steps/s, where a lockstep
 graph runs a few hundred). That executor runs async service callbacks not at all in Jazzy, and
@@ -40,16 +40,16 @@ from datetime import UTC, datetime
 from pathlib import Path
 
 from geometry_msgs.msg import PoseStamped
-from lfd_learner.controller_node import EPISODE_QOS, spin
 from lfd_learner.messages import (
     to_time,
 )
+from lfd_learner.nodes import EVENT_QOS, spin
 from lfd_learner.serialized import ball_from_data, decision_from_data, odometry_from_data
 from nav_msgs.msg import Odometry
 from rcl_interfaces.msg import ParameterDescriptor, ParameterType
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
-from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
+from rclpy.qos import QoSProfile, ReliabilityPolicy
 
 from lfd_critic.critique_log import CritiqueEntry, CritiqueLog
 from lfd_critic.episode import DECISION_PHASES, EpisodeError, EpisodeStore
@@ -63,9 +63,6 @@ from lfd_critic.ranges import CritiqueError, steps_in_ranges
 from lfd_msgs.msg import Critique as CritiqueMsg
 from lfd_msgs.msg import Decision, EpisodeEvent
 from lfd_msgs.srv import ApplyCritique, Critique, GetEpisode, ListEpisodes
-
-CRITIQUE_QOS = QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE,
-                          durability=DurabilityPolicy.TRANSIENT_LOCAL)
 
 
 class LearnerError(RuntimeError):
@@ -130,13 +127,13 @@ class CriticNode(Node):
         self.store = EpisodeStore(max_episodes, phases)
         self.log = CritiqueLog(log_path.expanduser())
         inputs = QoSProfile(depth=depth, reliability=ReliabilityPolicy.RELIABLE)
-        self.create_subscription(EpisodeEvent, "lfd/episode", self._on_episode, EPISODE_QOS)
+        self.create_subscription(EpisodeEvent, "lfd/episode", self._on_episode, EVENT_QOS)
         # Raw: the per-step messages are read from their bytes (lfd_learner.messages), several
         # times faster than rclpy builds the messages.
         self.create_subscription(Odometry, "odom", self._on_odometry, inputs, raw=True)
         self.create_subscription(PoseStamped, "ball", self._on_ball, inputs, raw=True)
         self.create_subscription(Decision, "lfd/decision", self._on_decision, inputs, raw=True)
-        self.critique_publisher = self.create_publisher(CritiqueMsg, "lfd/critique", CRITIQUE_QOS)
+        self.critique_publisher = self.create_publisher(CritiqueMsg, "lfd/critique", EVENT_QOS)
         self.create_service(ListEpisodes, "~/list_episodes", self._on_list_episodes)
         self.create_service(GetEpisode, "~/get_episode", self._on_get_episode)
         self.create_service(Critique, "~/critique", self._on_critique)

@@ -41,12 +41,12 @@ import numpy as np
 import rclpy
 from aiohttp import WSMsgType, web
 from ament_index_python.packages import get_package_share_directory
+from lfd_learner.nodes import EVENT_QOS, STATUS_QOS
 from lfd_sim.parameter_file import node_parameters
 from lfd_sim.world import WorldConfig
 from rclpy.client import Client
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
-from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 from rclpy.signals import SignalHandlerOptions
 from std_srvs.srv import SetBool
 
@@ -64,8 +64,6 @@ from lfd_msgs.msg import DemonstrationEvent, MemoryStatus
 from lfd_msgs.srv import Critique, GetEpisode, ListEpisodes
 
 RETRY_PERIOD = 2.0  # s between tries of a port that is taken
-LATCHED = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
-                     durability=DurabilityPolicy.TRANSIENT_LOCAL)
 
 
 class Unavailable(RuntimeError):
@@ -99,10 +97,9 @@ class PageNode(Node):
         self.memory: dict[str, Any] | None = None
         self.demonstration: dict[str, Any] | None = None
         self.changed: Callable[[], None] = lambda: None  # set by the server: push the state
-        self.create_subscription(MemoryStatus, "lfd/memory", self._on_memory, LATCHED)
+        self.create_subscription(MemoryStatus, "lfd/memory", self._on_memory, STATUS_QOS)
         self.create_subscription(DemonstrationEvent, "lfd/demonstration", self._on_demonstration,
-                                 QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE,
-                                            durability=DurabilityPolicy.TRANSIENT_LOCAL))
+                                 EVENT_QOS)
 
     def _on_memory(self, msg: MemoryStatus) -> None:
         self.memory = {"datapoints": msg.datapoints, "trajectories": msg.trajectories,

@@ -17,29 +17,24 @@ from collections import deque
 from pathlib import Path
 
 import numpy as np
-import rclpy
 from geometry_msgs.msg import Point, PoseStamped
-from lfd_learner.controller_node import EPISODE_QOS
 from lfd_learner.messages import to_time
+from lfd_learner.nodes import EVENT_QOS, SCENE_QOS, VIEW_QOS, spin
 from lfd_learner.serialized import ball_from_data, odometry_from_data
 from lfd_sim.parameter_file import node_parameters
 from lfd_sim.world import WorldConfig
 from nav_msgs.msg import Odometry
 from rclpy.clock import Clock, ClockType
-from rclpy.executors import ExternalShutdownException
+from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
-from rclpy.qos import QoSProfile, ReliabilityPolicy
 from std_msgs.msg import ColorRGBA
 from visualization_msgs.msg import Marker, MarkerArray
 
-from lfd_critic.critic_node import CRITIQUE_QOS
 from lfd_critic.messages import record_from_response
 from lfd_critic.scene import Shape, scene
 from lfd_msgs.msg import Critique, EpisodeEvent
 from lfd_msgs.srv import GetEpisode
 
-# Lossy is fine for a view; a best-effort reader never holds back a lockstep simulator.
-VIEW_QOS = QoSProfile(depth=10, reliability=ReliabilityPolicy.BEST_EFFORT)
 _KINDS = {"strip": Marker.LINE_STRIP, "segments": Marker.LINE_LIST, "arrow": Marker.ARROW}
 
 
@@ -76,12 +71,12 @@ class SceneNode(Node):
         self.stamp_ns = 0
         self.critiqued = None
         self.changed = True
-        self.publisher = self.create_publisher(MarkerArray, "lfd/scene", 10)
+        self.publisher = self.create_publisher(MarkerArray, "lfd/scene", SCENE_QOS)
         self.get_episode = self.create_client(GetEpisode, f"{critic}/get_episode")
         self.create_subscription(Odometry, "odom", self._on_odometry, VIEW_QOS, raw=True)
         self.create_subscription(PoseStamped, "ball", self._on_ball, VIEW_QOS, raw=True)
-        self.create_subscription(EpisodeEvent, "lfd/episode", self._on_episode, EPISODE_QOS)
-        self.create_subscription(Critique, "lfd/critique", self._on_critique, CRITIQUE_QOS)
+        self.create_subscription(EpisodeEvent, "lfd/episode", self._on_episode, EVENT_QOS)
+        self.create_subscription(Critique, "lfd/critique", self._on_critique, EVENT_QOS)
         # On the steady clock: sim time stands still between lockstep episodes.
         self.create_timer(1.0 / rate, self._publish, clock=Clock(clock_type=ClockType.STEADY_TIME))
 
@@ -131,17 +126,7 @@ class SceneNode(Node):
 
 def main(args: list[str] | None = None) -> None:
     # rclpy's own executor: it completes the get_episode futures (a view needs no events executor).
-    rclpy.init(args=args)
-    node = None
-    try:
-        node = SceneNode()
-        rclpy.spin(node)
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    finally:
-        if node is not None:
-            node.destroy_node()
-        rclpy.try_shutdown()
+    spin(SceneNode, args, SingleThreadedExecutor)
 
 
 if __name__ == "__main__":

@@ -18,8 +18,7 @@ import rclpy
 from lfd_critic.episode import EpisodeRecord
 from lfd_critic.messages import range_msg, record_from_response
 from lfd_critic.ranges import CritiqueRange
-from lfd_learner.controller_node import EPISODE_QOS
-from lfd_learner.learner_node import STATUS_QOS
+from lfd_learner.nodes import EVENT_QOS, STATUS_QOS
 from lfd_sim.parameter_file import node_parameters
 from lfd_sim.world import InitialCondition
 from rclpy.executors import SingleThreadedExecutor
@@ -66,7 +65,7 @@ class RosGraph:
         self._ended: dict[int, EpisodeEvent] = {}
         self._memory: MemoryStatus | None = None
         self._changed = threading.Condition()
-        self.node.create_subscription(EpisodeEvent, "lfd/episode", self._on_episode, EPISODE_QOS)
+        self.node.create_subscription(EpisodeEvent, "lfd/episode", self._on_episode, EVENT_QOS)
         self.node.create_subscription(MemoryStatus, "lfd/memory", self._on_memory, STATUS_QOS)
         self._reset = self.node.create_client(Reset, "/simulator/reset")
         self._critique = self.node.create_client(Critique, "/critic/critique")

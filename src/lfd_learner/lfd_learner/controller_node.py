@@ -43,15 +43,11 @@ from collections.abc import Callable
 from dataclasses import dataclass, fields
 
 import numpy as np
-import rclpy
 from geometry_msgs.msg import PoseStamped, Twist, TwistStamped
 from nav_msgs.msg import Odometry
 from rcl_interfaces.msg import ParameterDescriptor, ParameterType
 from rclpy.clock import ROSClock
-from rclpy.executors import ExternalShutdownException
-from rclpy.experimental.events_executor import EventsExecutor
 from rclpy.node import Node
-from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 from std_srvs.srv import SetBool
 
 from lfd_learner.command import STOP, Command, Limits
@@ -63,19 +59,10 @@ from lfd_learner.messages import (
     set_twist,
     to_ns,
 )
+from lfd_learner.nodes import COMMAND_QOS, EVENT_QOS, INPUT_QOS
 from lfd_learner.serialized import ball_from_data, odometry_from_data
 from lfd_msgs.msg import EpisodeEvent
 
-# Inputs are taken reliably and all kept until taken: nothing is dropped while a callback runs
-# long (a memory save) or the machine is busy. With the simulator's lockstep publishers, which
-# keep all too (LOCKSTEP_STATE_QOS), a reader that falls behind holds the simulation back
-# instead of losing steps; a real driver's keep-last publisher is not held back.
-INPUT_QOS = QoSProfile(history=HistoryPolicy.KEEP_ALL, reliability=ReliabilityPolicy.RELIABLE)
-LOCKSTEP_STATE_QOS = INPUT_QOS
-# Commands too: a demonstration is recorded from them, and every one must reach the recorder.
-COMMAND_QOS = INPUT_QOS
-EPISODE_QOS = QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE,
-                         durability=DurabilityPolicy.TRANSIENT_LOCAL)
 _PENDING = 1000  # inputs kept while waiting for their episode's START (40 s at 25 Hz)
 
 
@@ -135,7 +122,7 @@ class ControllerNode(Node):
         self._cmd = self._cmd_type()
         if self.stamped_cmd:
             self._cmd.header.frame_id = "base_link"
-        self.create_subscription(EpisodeEvent, "lfd/episode", self._on_episode, EPISODE_QOS)
+        self.create_subscription(EpisodeEvent, "lfd/episode", self._on_episode, EVENT_QOS)
         # Raw: the inputs are read from their bytes (messages.odometry_from_cdr), ten times faster
         # than rclpy builds the messages.
         self.create_subscription(Odometry, "odom", self._on_odometry, INPUT_QOS, raw=True)
@@ -355,22 +342,3 @@ class ControllerNode(Node):
         response.message = "enabled" if self.enabled else "disabled: sending zero commands"
         return response
 
-
-def spin(node_factory: Callable[[], Node], args: list[str] | None = None) -> None:
-    """main() of a node: init, spin until Ctrl-C or shutdown, clean up (ros2/examples style)."""
-    rclpy.init(args=args)
-    node = None
-    try:
-        node = node_factory()
-        # The events executor halves the per-step cost of the lockstep graph (bench/); its
-        # spin() of rclpy 7.1 stops serving callbacks here, spin_once() does not.
-        executor = EventsExecutor()
-        executor.add_node(node)
-        while rclpy.ok():
-            executor.spin_once(timeout_sec=0.1)
-    except (KeyboardInterrupt, ExternalShutdownException):
-        pass
-    finally:
-        if node is not None:
-            node.destroy_node()
-        rclpy.try_shutdown()

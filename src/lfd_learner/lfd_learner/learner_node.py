@@ -32,25 +32,21 @@ from pathlib import Path
 
 import numpy as np
 from rclpy.clock import Clock, ClockType
-from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy
 from std_srvs.srv import SetBool
 
 from lfd_learner.command import Command
 from lfd_learner.controller import Step
-from lfd_learner.controller_node import EPISODE_QOS, INPUT_QOS, ControllerNode, Episode, Role, spin
+from lfd_learner.controller_node import ControllerNode, Episode, Role
 from lfd_learner.critique_update import CritiqueError
 from lfd_learner.demonstration import DemonstrationRecorder
 from lfd_learner.learner import Learner
 from lfd_learner.memory import Memory
 from lfd_learner.memory_file import MemoryFileError, load_memory, save_memory
 from lfd_learner.messages import decision_msg, set_time, to_time
+from lfd_learner.nodes import COMMAND_QOS, DECISION_QOS, EVENT_QOS, STATUS_QOS, spin
 from lfd_learner.serialized import command_from_data
 from lfd_msgs.msg import Decision, DemonstrationEvent, EpisodeEvent, MemoryStatus
 from lfd_msgs.srv import ApplyCritique
-
-STATUS_QOS = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
-                        durability=DurabilityPolicy.TRANSIENT_LOCAL)
-TRACE_QOS = INPUT_QOS  # the critic and the recorder need every decision
 
 
 @dataclass
@@ -99,15 +95,15 @@ class LearnerNode(ControllerNode):
         self._marked: MarkedDemonstration | None = None
         self._marked_timer = None
 
-        self.decision_publisher = self.create_publisher(Decision, "lfd/decision", TRACE_QOS)
+        self.decision_publisher = self.create_publisher(Decision, "lfd/decision", DECISION_QOS)
         self._decision = Decision()  # refilled at every step (messages.decision_msg)
         self.status_publisher = self.create_publisher(MemoryStatus, "lfd/memory", STATUS_QOS)
         # Raw: the commands on cmd_vel are decoded only when they can be a demonstration's, not
         # the learner's own at every step it drives (decoding one costs as much as sending it).
-        self.create_subscription(self._cmd_type, "cmd_vel", self._on_teacher_command, INPUT_QOS,
+        self.create_subscription(self._cmd_type, "cmd_vel", self._on_teacher_command, COMMAND_QOS,
                                  raw=True)
         self.demonstration_publisher = self.create_publisher(DemonstrationEvent, "lfd/demonstration",
-                                                             EPISODE_QOS)
+                                                             EVENT_QOS)
         self.create_service(ApplyCritique, "~/apply_critique", self._on_apply_critique)
         self.create_service(SetBool, "~/demonstrate", self._on_demonstrate)
         self._publish_status()

@@ -26,13 +26,12 @@ from pathlib import Path
 
 from geometry_msgs.msg import PoseStamped, Twist, TwistStamped
 from lfd_learner.command import STOP, Command
-from lfd_learner.controller_node import EPISODE_QOS, INPUT_QOS, LOCKSTEP_STATE_QOS, spin
 from lfd_learner.geometry import quaternion_from_yaw
 from lfd_learner.messages import set_time, to_time
+from lfd_learner.nodes import COMMAND_QOS, EVENT_QOS, STATE_LOCKSTEP_QOS, STATE_REALTIME_QOS, spin
 from lfd_learner.serialized import command_from_data
 from nav_msgs.msg import Odometry
 from rclpy.node import Node
-from rclpy.qos import QoSProfile, ReliabilityPolicy
 from rosgraph_msgs.msg import Clock
 
 from lfd_msgs.msg import EpisodeEvent
@@ -43,7 +42,6 @@ from lfd_sim.world import InitialCondition, InvalidInitialCondition, Outcome, Wo
 
 PHASES = ("train", "critique", "test", "teacher")
 _IDLE_CLOCK_PERIOD = 0.1  # s of wall time
-REALTIME_STATE_QOS = QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE)
 _WORLD_PARAMETERS = {
     "control_rate": 25.0, "v_max": 2.0, "omega_max": 3.0, "v_dot_max": 3.0, "omega_dot_max": 7.0,
     "alpha": 0.99, "ball_speed_max": 2.5, "x_min": 0.0, "x_max": 5.0, "y_min": -5.0, "y_max": 5.0,
@@ -121,13 +119,13 @@ class SimulatorNode(Node):
 
         # In lockstep every subscriber gets every state, however far behind it is; in real
         # time, like a base driver, the newest states.
-        state_qos = LOCKSTEP_STATE_QOS if self.lockstep else REALTIME_STATE_QOS
+        state_qos = STATE_LOCKSTEP_QOS if self.lockstep else STATE_REALTIME_QOS
         self.odom_publisher = self.create_publisher(Odometry, "odom", state_qos)
         self.ball_publisher = self.create_publisher(PoseStamped, "ball", state_qos)
-        self.episode_publisher = self.create_publisher(EpisodeEvent, "lfd/episode", EPISODE_QOS)
+        self.episode_publisher = self.create_publisher(EpisodeEvent, "lfd/episode", EVENT_QOS)
         # Raw: a command is read from its bytes (lfd_learner.messages), faster than rclpy builds it.
         self.create_subscription(TwistStamped if self.stamped_cmd else Twist, "cmd_vel",
-                                 self._on_command, INPUT_QOS, raw=True)
+                                 self._on_command, COMMAND_QOS, raw=True)
         self.create_service(Reset, "~/reset", self._on_reset)
         if self.lockstep:
             self.clock_publisher = self.create_publisher(Clock, "/clock", state_qos)

@@ -8,7 +8,8 @@ as a person with a teleop, can demonstrate instead of it.
 
 from __future__ import annotations
 
-from lfd_learner.controller_node import ControllerNode, spin
+from lfd_learner.controller_node import ControllerNode
+from lfd_learner.nodes import spin
 
 from lfd_sim.teacher import TeacherPolicy, TeacherRules
 
