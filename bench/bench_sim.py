@@ -40,8 +40,8 @@ from lfd_experiment.graph import NodeProcess, executable_path, node_process, ros
 from lfd_learner.command import Command
 from lfd_learner.controller import Controller
 from lfd_learner.nodes import EVENT_QOS
+from lfd_learner.parameter_file import node_parameters
 from lfd_sim.initial_conditions import load
-from lfd_sim.parameter_file import node_parameters
 from lfd_sim.teacher import TeacherPolicy, TeacherRules
 from lfd_sim.world import InitialCondition, Outcome, World, WorldConfig, measured_inputs
 from rclpy.executors import SingleThreadedExecutor

@@ -1,7 +1,7 @@
 # Parameters of every node of the lfd graph, in the ROS 2 Jazzy parameter file format:
 #   <node>/simulator --ros-args --params-file config/lfd.yaml
 # `/**` holds what all nodes share; each node's own section follows. The headless experiment
-# reads this same file (lfd_sim/parameter_file.py), so both runs use the same numbers.
+# reads this same file (lfd_learner/parameter_file.py), so both runs use the same numbers.
 /**:
   ros__parameters:
     # Control rate (Hz): one control step every 1/control_rate s. The paper does not give it.

@@ -17,7 +17,7 @@ from lfd_experiment.headless import HeadlessGraph
 from lfd_experiment.metrics import EpisodeSummary, IncompleteRun, rounds_of, summarize
 from lfd_experiment.protocol import ProtocolConfig, planned_episodes, run_protocol
 from lfd_learner.command import Command
-from lfd_sim.parameter_file import node_parameters
+from lfd_learner.parameter_file import node_parameters
 from lfd_sim.world import InitialCondition
 
 from lfd_experiment import cli

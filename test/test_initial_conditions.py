@@ -8,8 +8,8 @@ import shlex
 from pathlib import Path
 
 import pytest
+from lfd_learner.parameter_file import node_parameters
 from lfd_sim.initial_conditions import InitialConditionsError, is_feasible, load, lookup, main, reach
-from lfd_sim.parameter_file import node_parameters
 from lfd_sim.world import InitialCondition, WorldConfig
 
 REPO = Path(__file__).resolve().parents[1]

@@ -30,7 +30,7 @@ import yaml
 from ament_index_python import get_resource
 from ament_index_python.packages import get_package_prefix, get_package_share_directory
 from lfd_experiment.graph import executable_path, node_process, ros_arguments
-from lfd_sim.parameter_file import node_parameters
+from lfd_learner.parameter_file import node_parameters
 from rcl_interfaces.msg import ParameterType
 from rcl_interfaces.srv import GetParameters, ListParameters
 from rclpy.node import Node
@@ -205,7 +205,7 @@ def parameters_of(node: Node, name: str) -> dict[str, Any]:
 def test_every_setting_in_the_file_is_a_declared_parameter_with_the_files_value(
         declared: dict[str, dict[str, Any]]) -> None:
     """A node section's keys are parameters of that node; a `/**` key is a parameter of at least
-    one node. Values are the file's, merged as lfd_sim.parameter_file merges them for headless
+    one node. Values are the file's, merged as lfd_learner.parameter_file merges them for headless
     runs (the node's section over `/**`)."""
     document = yaml.safe_load(CONFIG_FILE.read_text())
     for name, parameters in declared.items():

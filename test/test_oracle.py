@@ -6,10 +6,10 @@ import math
 
 import pytest
 from conftest import CONFIG
+from lfd_learner.parameter_file import node_parameters
 from lfd_sim.dynamics import BallState, RobotState, step_ball
 from lfd_sim.initial_conditions import reach
 from lfd_sim.oracle import Oracle, OracleConfig, run_oracle
-from lfd_sim.parameter_file import node_parameters
 from lfd_sim.world import InitialCondition, Outcome, World, WorldConfig, WorldState
 
 WORLD = WorldConfig.from_parameters(node_parameters(CONFIG / "lfd.yaml", "simulator"))

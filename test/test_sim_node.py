@@ -28,9 +28,9 @@ from lfd_experiment.graph import NodeProcess, node_process, ros_arguments
 from lfd_learner.command import STOP, Command
 from lfd_learner.messages import odometry_from_msg, to_ns, to_time, twist_from_command
 from lfd_learner.nodes import COMMAND_QOS, EVENT_QOS, INPUT_QOS
+from lfd_learner.parameter_file import node_parameters
 from lfd_sim.initial_conditions import load
 from lfd_sim.messages import initial_condition_msg
-from lfd_sim.parameter_file import node_parameters
 from lfd_sim.world import InitialCondition, Outcome, World, WorldConfig, WorldState, measured_inputs
 from nav_msgs.msg import Odometry
 from rclpy.node import Node

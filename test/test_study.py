@@ -14,7 +14,7 @@ import pytest
 import yaml
 from conftest import CONFIG, REPO
 from lfd_experiment.headless import HeadlessGraph
-from lfd_sim.parameter_file import node_parameters
+from lfd_learner.parameter_file import node_parameters
 
 from lfd_experiment import cli
 

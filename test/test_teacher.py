@@ -13,8 +13,8 @@ import pytest
 from lfd_learner.command import STOP, Command, Limits
 from lfd_learner.controller import Controller
 from lfd_learner.geometry import Pose2D
+from lfd_learner.parameter_file import node_parameters
 from lfd_sim.initial_conditions import load
-from lfd_sim.parameter_file import node_parameters
 from lfd_sim.teacher import TeacherPolicy, TeacherRules
 from lfd_sim.world import Outcome, World, WorldConfig, measured_inputs
 

@@ -8,8 +8,8 @@ from pathlib import Path
 
 import pytest
 from lfd_learner.command import STOP, Command, Limits
+from lfd_learner.parameter_file import ParameterFileError, node_parameters
 from lfd_sim.dynamics import BallState, RobotState
-from lfd_sim.parameter_file import ParameterFileError, node_parameters
 from lfd_sim.world import (
     Bounds,
     InitialCondition,

@@ -13,7 +13,6 @@
   <exec_depend>lfd_msgs</exec_depend>
   <!-- offline.py: the learner's own code, and the parameter file reader of the headless runs. -->
   <exec_depend>lfd_learner</exec_depend>
-  <exec_depend>lfd_sim</exec_depend>
   <exec_depend>geometry_msgs</exec_depend>
   <exec_depend>python3-yaml</exec_depend>
   <!-- mcap (the Python MCAP library) comes from PyPI through the workspace's requirements.txt. -->

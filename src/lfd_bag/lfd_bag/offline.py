@@ -62,8 +62,8 @@ from lfd_learner.demonstration import DemonstrationRecorder
 from lfd_learner.inputs import Inputs
 from lfd_learner.learner import Learner
 from lfd_learner.memory import LOOKUPS, Memory
+from lfd_learner.parameter_file import ParameterFileError, node_parameters
 from lfd_learner.policy import NearestNeighbourPolicy
-from lfd_sim.parameter_file import ParameterFileError, node_parameters
 
 from lfd_bag.recording import (
     OfflineError,

@@ -25,7 +25,7 @@ from typing import Any
 import numpy as np
 import rclpy
 from lfd_learner.messages import to_ns
-from lfd_sim.parameter_file import ParameterFileError, node_parameters
+from lfd_learner.parameter_file import ParameterFileError, node_parameters
 from lfd_sim.world import Outcome, WorldConfig
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node

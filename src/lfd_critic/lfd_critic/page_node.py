@@ -42,7 +42,7 @@ import rclpy
 from aiohttp import WSMsgType, web
 from ament_index_python.packages import get_package_share_directory
 from lfd_learner.nodes import EVENT_QOS, STATUS_QOS
-from lfd_sim.parameter_file import node_parameters
+from lfd_learner.parameter_file import node_parameters
 from lfd_sim.world import WorldConfig
 from rclpy.client import Client
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor

@@ -20,8 +20,8 @@ import numpy as np
 from geometry_msgs.msg import Point, PoseStamped
 from lfd_learner.messages import to_time
 from lfd_learner.nodes import EVENT_QOS, SCENE_QOS, VIEW_QOS, spin
+from lfd_learner.parameter_file import node_parameters
 from lfd_learner.serialized import ball_from_data, odometry_from_data
-from lfd_sim.parameter_file import node_parameters
 from lfd_sim.world import WorldConfig
 from nav_msgs.msg import Odometry
 from rclpy.clock import Clock, ClockType

@@ -36,8 +36,8 @@ from pathlib import Path
 from lfd_critic.auto_critic import AutoCriticConfig
 from lfd_learner.atomic_file import write_atomically
 from lfd_learner.messages import to_ns
+from lfd_learner.parameter_file import node_parameters
 from lfd_sim.oracle import OracleConfig
-from lfd_sim.parameter_file import node_parameters
 from tqdm import tqdm
 
 from lfd_experiment.comparison import ConfigurationFigures, sweep_markdown, write_comparison

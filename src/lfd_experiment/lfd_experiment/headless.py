@@ -16,7 +16,7 @@ from lfd_learner.command import STOP
 from lfd_learner.controller import Controller, Step
 from lfd_learner.learner import Learner
 from lfd_learner.memory import Memory
-from lfd_sim.parameter_file import node_parameters
+from lfd_learner.parameter_file import node_parameters
 from lfd_sim.teacher import TeacherPolicy, TeacherRules
 from lfd_sim.world import InitialCondition, Outcome, World, WorldConfig, measured_inputs
 

@@ -22,7 +22,7 @@ from pathlib import Path
 from typing import Any
 
 import yaml
-from lfd_sim.parameter_file import ParameterFileError, node_parameters
+from lfd_learner.parameter_file import ParameterFileError, node_parameters
 
 WORLD_SECTIONS = ("/**", "simulator", "oracle")  # the task itself: the same for every method
 RUN_PARAMETERS = ("memory_file", "critique_log", "initial_conditions", "use_sim_time", "output")

@@ -19,7 +19,7 @@ from lfd_critic.episode import EpisodeRecord
 from lfd_critic.messages import range_msg, record_from_response
 from lfd_critic.ranges import CritiqueRange
 from lfd_learner.nodes import EVENT_QOS, STATUS_QOS
-from lfd_sim.parameter_file import node_parameters
+from lfd_learner.parameter_file import node_parameters
 from lfd_sim.world import InitialCondition
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node

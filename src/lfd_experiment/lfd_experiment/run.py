@@ -16,8 +16,8 @@ from lfd_critic.auto_critic import AutoCritic, AutoCriticConfig
 from lfd_critic.episode import EpisodeRecord
 from lfd_learner.atomic_file import write_atomically
 from lfd_learner.memory_file import load_memory, save_memory
+from lfd_learner.parameter_file import node_parameters
 from lfd_sim.oracle import Oracle, OracleConfig, run_oracle
-from lfd_sim.parameter_file import node_parameters
 from lfd_sim.world import InitialCondition, Outcome, World, WorldConfig
 
 from lfd_experiment.examples import draw_examples

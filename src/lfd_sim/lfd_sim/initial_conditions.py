@@ -28,9 +28,9 @@ from pathlib import Path
 
 import numpy as np
 from lfd_learner.atomic_file import write_atomically
+from lfd_learner.parameter_file import node_parameters
 
 from lfd_sim.dynamics import BallState, step_ball
-from lfd_sim.parameter_file import node_parameters
 from lfd_sim.world import InitialCondition, World, WorldConfig
 
 SET_NAMES = ("train", "critiq", "test")
