@@ -163,7 +163,7 @@ def test_the_stored_parameters_are_what_the_headless_graph_reads() -> None:
     simulator = node_parameters(parameters, "simulator")
     assert graph.config.dt == 1.0 / simulator["control_rate"]
     assert graph.teacher_phases == ["train", "teacher"]
-    assert (graph.learner_phases, graph.record_phases) == (["critique", "test"], ["train"])
+    assert (graph.learner_phases, graph.record_phases) == (("critique", "test"), ("train",))
 
 
 def test_the_fig6_examples_are_the_critiqued_rounds_that_improved_most(tmp_path: Path) -> None:

@@ -20,6 +20,7 @@ from lfd_learner.controller import Controller, Step
 from lfd_learner.demonstration import DemonstrationRecorder
 from lfd_learner.inputs import Inputs
 from lfd_learner.learner import Learner
+from lfd_learner.learner_settings import LearnerSettings
 from lfd_learner.memory import Memory, Trajectory
 from lfd_learner.memory_file import load_memory, memory_bytes, save_memory
 from lfd_learner.observations import ObservationTracker
@@ -320,7 +321,7 @@ def critique_session(tmp_path_factory: pytest.TempPathFactory) -> CritiqueSessio
     with TestBag(path) as bag:
         demonstrations = [write_episode(bag, 1, "train", 1_000_000_000, states(41, 11), commands(41, 11)),
                           write_episode(bag, 2, "train", 3_000_000_000, states(36, 12), commands(36, 12))]
-        learner = Learner(by_hand(demonstrations), LIMITS, DT)
+        learner = Learner(by_hand(demonstrations), LearnerSettings(LIMITS, DT))
         memories, driven = [learner.memory], {}
         for episode_id, start_ns, seed in ((3, 5_000_000_000, 13), (4, 7_000_000_000, 14)):
             steps = drive(learner.memory, start_ns, states(31, seed), bag, episode_id,

@@ -109,7 +109,7 @@ def test_a_methods_overrides_reach_the_learner_critic_and_teacher(tmp_path: Path
     assert (teacher["d_slow"], teacher["k_phi"], teacher["k_phi_dot"]) == (1.0, 2.5, 1.0)
     assert isinstance(teacher["d_slow"], float)  # as the node declares it
     graph = HeadlessGraph(saved)
-    assert graph.learner.kappa == 0.2 and graph.teacher.policy.rules.k_phi == 2.5
+    assert graph.learner.settings.kappa == 0.2 and graph.teacher.policy.rules.k_phi == 2.5
     run = json.loads((tmp_path / "run" / "report.json").read_text())["run"]
     assert (run["method"], run["teacher"]) == ("tuned", "mine")
     assert "method tuned, teacher mine" in saved.read_text().splitlines()[0]

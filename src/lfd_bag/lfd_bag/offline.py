@@ -50,18 +50,18 @@ lockstep on sim time there are none.)
 from __future__ import annotations
 
 import bisect
-import math
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 
-from lfd_learner.command import STOP, Command, Limits, limit_command
+from lfd_learner.command import STOP, Command, limit_command
 from lfd_learner.controller import Controller, NonFiniteObservation
 from lfd_learner.critique_update import CritiqueError
 from lfd_learner.demonstration import DemonstrationRecorder
 from lfd_learner.inputs import Inputs
 from lfd_learner.learner import Learner
-from lfd_learner.memory import LOOKUPS, Memory
+from lfd_learner.learner_settings import LearnerSettings
+from lfd_learner.memory import Memory
 from lfd_learner.parameter_file import ParameterFileError, node_parameters
 from lfd_learner.policy import NearestNeighbourPolicy
 
@@ -80,63 +80,33 @@ from lfd_bag.recording import (
 Warn = Callable[[str], None]
 INPUTS = ("odom", "ball")
 MARKED = "demonstration"  # the phase of a marked demonstration's segment
-_PARAMETERS = ("control_rate", "v_max", "omega_max", "v_dot_max", "omega_dot_max", "lookup",
-               "kappa", "cap", "record_phases", "demonstration_from_first_command")
 
 
-@dataclass(frozen=True)
-class Settings:
-    """The learner's parameters that offline use depends on."""
+def read_settings(path: Path, node_name: str = "learner", lookup: str | None = None) -> LearnerSettings:
+    """What the node gets from the file (its section over `/**`); lookup overrides.
 
-    limits: Limits
-    dt: float
-    lookup: str
-    kappa: float
-    cap: float
-    record_phases: tuple[str, ...]
-    from_first_command: bool
+    Raises:
+        OfflineError: the file cannot be read, lacks a parameter or has an invalid one.
+    """
+    try:
+        parameters = node_parameters(path, node_name)
+        if lookup:
+            parameters["lookup"] = lookup
+        return LearnerSettings.from_parameters(parameters)
+    except ParameterFileError as error:
+        raise OfflineError(str(error)) from None
+    except KeyError as error:
+        raise OfflineError(f"{path}: {node_name} (its section and /**): {error.args[0]}") from None
+    except (TypeError, ValueError) as error:
+        raise OfflineError(f"{path}: {error}") from None
 
-    @classmethod
-    def from_parameter_file(cls, path: Path, node_name: str = "learner",
-                            lookup: str | None = None) -> Settings:
-        """What the node gets from the file (its section over `/**`); lookup overrides.
 
-        Raises:
-            OfflineError: the file cannot be read, lacks a parameter or has an invalid one.
-        """
-        try:
-            parameters = node_parameters(path, node_name)
-        except ParameterFileError as error:
-            raise OfflineError(str(error)) from None
-        if missing := [name for name in _PARAMETERS if name not in parameters]:
-            raise OfflineError(f"{path}: the parameters of {node_name} (its section and /**) "
-                               f"lack {', '.join(missing)}")
-        lookup = lookup or parameters["lookup"]
-        if lookup not in LOOKUPS:
-            raise OfflineError(f"unknown lookup {lookup!r}; known: {', '.join(LOOKUPS)}")
-        try:
-            limits = Limits.from_parameters(parameters)
-            rate = float(parameters["control_rate"])
-            if not (math.isfinite(rate) and rate > 0.0):
-                raise ValueError(f"control_rate must be finite and > 0, got {rate!r}")
-        except (TypeError, ValueError) as error:
-            raise OfflineError(f"{path}: {error}") from None
-        return cls(limits, 1.0 / rate, lookup, float(parameters["kappa"]),
-                   float(parameters["cap"]), tuple(parameters["record_phases"]),
-                   bool(parameters["demonstration_from_first_command"]))
-
-    @property
-    def dt_ns(self) -> int:
-        return round(self.dt * 1e9)
-
-    def learner(self, memory: Memory | None = None) -> Learner:
-        """A learner with these settings, from memory (default: empty)."""
-        if memory is not None and memory.lookup != self.lookup:
-            raise OfflineError(f"the start memory uses the {memory.lookup!r} lookup, not "
-                               f"{self.lookup!r} (--lookup {memory.lookup} to add to it)")
-        return Learner(memory if memory is not None else Memory.empty(self.lookup), self.limits,
-                       self.dt, kappa=self.kappa, cap=self.cap,
-                       from_first_command=self.from_first_command)
+def start_learner(settings: LearnerSettings, memory: Memory | None = None) -> Learner:
+    """A learner with these settings, from memory (default: empty)."""
+    if memory is not None and memory.lookup != settings.lookup:
+        raise OfflineError(f"the start memory uses the {memory.lookup!r} lookup, not "
+                           f"{settings.lookup!r} (--lookup {memory.lookup} to add to it)")
+    return Learner(memory if memory is not None else Memory.empty(settings.lookup), settings)
 
 
 @dataclass(frozen=True)
@@ -219,7 +189,7 @@ class Bag:
     segments: list[Segment]
 
     @classmethod
-    def read(cls, path: Path, settings: Settings, *, remap: dict[str, str] | None, sync: Sync,
+    def read(cls, path: Path, settings: LearnerSettings, *, remap: dict[str, str] | None, sync: Sync,
              needs: Sequence[str], why: str, warn: Warn, gap: float | None = None,
              first_run_id: int = 1, bounded: bool = False) -> Bag:
         """The bag at path; warns of the steps left out for want of a usable ball frame.
@@ -259,7 +229,7 @@ def _next_trajectory_id(memory: Memory) -> int:
 # Demonstrations ---------------------------------------------------------------------------
 
 
-def records(segment: Segment, settings: Settings) -> bool:
+def records(segment: Segment, settings: LearnerSettings) -> bool:
     """Whether the learner records the segment as a demonstration."""
     if segment.aborted or segment.marked_over:
         return False
@@ -283,7 +253,7 @@ def record_demonstration(learner: Learner, segment: Segment,
     return recorder
 
 
-def add_demonstration(learner: Learner, settings: Settings, segment: Segment,
+def add_demonstration(learner: Learner, settings: LearnerSettings, segment: Segment,
                       commands: Sequence[RecordedCommand], warn: Warn) -> tuple[int, int] | None:
     """Add the segment's demonstration to the learner's memory, if the learner records it;
     (trajectory id, datapoints added) if that added any."""
@@ -308,7 +278,7 @@ class Built:
     critiques: int = 0
 
 
-def build_memory(bags: Sequence[Path], settings: Settings, *, start: Memory | None = None,
+def build_memory(bags: Sequence[Path], settings: LearnerSettings, *, start: Memory | None = None,
                  remap: dict[str, str] | None = None, sync: Sync = Sync.AUTO,
                  gap: float | None = None, warn: Warn = lambda message: None) -> Built:
     """M = G(TR) from the demonstrations of the bags, in order, added to start.
@@ -317,7 +287,7 @@ def build_memory(bags: Sequence[Path], settings: Settings, *, start: Memory | No
         OfflineError: a bag cannot be read, lacks odom, ball or cmd_vel, or no bag holds a
             demonstration.
     """
-    learner = settings.learner(start)
+    learner = start_learner(settings, start)
     demonstrations = []
     for path in bags:
         bag = Bag.read(path, settings, remap=remap, sync=sync, needs=(*INPUTS, "cmd_vel"),
@@ -333,7 +303,7 @@ def build_memory(bags: Sequence[Path], settings: Settings, *, start: Memory | No
     return Built(learner.memory, demonstrations)
 
 
-def rebuild_memory(bags: Sequence[Path], settings: Settings, *, start: Memory | None = None,
+def rebuild_memory(bags: Sequence[Path], settings: LearnerSettings, *, start: Memory | None = None,
                    remap: dict[str, str] | None = None, sync: Sync = Sync.AUTO,
                    warn: Warn = lambda message: None) -> Built:
     """The learner's memory, exactly: its demonstrations and critiques in the order recorded.
@@ -343,7 +313,7 @@ def rebuild_memory(bags: Sequence[Path], settings: Settings, *, start: Memory | 
             episode did not end or has no decisions in the bag) or does not give what the
             learner reported; the result is not the learner's last recorded memory status.
     """
-    learner = settings.learner(start)
+    learner = start_learner(settings, start)
     demonstrations: list[tuple[int, int]] = []
     critiques = 0
     last_status = None  # (bag, status)
@@ -441,7 +411,7 @@ def held_commands(steps: Sequence[Inputs], commands: Sequence[RecordedCommand]) 
     return result
 
 
-def evaluate_segment(policy: NearestNeighbourPolicy, settings: Settings, bag: Path,
+def evaluate_segment(policy: NearestNeighbourPolicy, settings: LearnerSettings, bag: Path,
                      segment: Segment, commands: Sequence[RecordedCommand]) -> list[EvaluatedStep]:
     controller = Controller(policy, settings.limits, settings.dt)  # reset, as at a START
     steps = segment.acted()
@@ -463,7 +433,7 @@ def evaluate_segment(policy: NearestNeighbourPolicy, settings: Settings, bag: Pa
     return evaluated
 
 
-def evaluate(bags: Sequence[Path], memory: Memory, settings: Settings, *,
+def evaluate(bags: Sequence[Path], memory: Memory, settings: LearnerSettings, *,
              phases: Sequence[str] = (), remap: dict[str, str] | None = None,
              sync: Sync = Sync.AUTO, gap: float | None = None,
              warn: Warn = lambda message: None) -> list[EvaluatedStep]:

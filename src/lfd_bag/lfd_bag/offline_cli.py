@@ -18,7 +18,7 @@ from lfd_learner.atomic_file import write_atomically
 from lfd_learner.memory import LOOKUPS, Memory
 from lfd_learner.memory_file import MemoryFileError, load_memory, save_memory
 
-from lfd_bag.offline import EvaluatedStep, Settings, build_memory, evaluate, rebuild_memory
+from lfd_bag.offline import EvaluatedStep, build_memory, evaluate, read_settings, rebuild_memory
 from lfd_bag.recording import TOPICS, OfflineError, Sync, parse_remaps
 
 CSV_COLUMNS = ("episode", "phase", "step", "stamp_ns", "recorded_v", "recorded_omega", "policy_v",
@@ -103,7 +103,7 @@ def _parser() -> argparse.ArgumentParser:
 def main(argv: Sequence[str] | None = None) -> int:
     args = _parser().parse_args(argv)
     try:
-        settings = Settings.from_parameter_file(args.params, args.node, args.lookup)
+        settings = read_settings(args.params, args.node, args.lookup)
         options = {"remap": parse_remaps(args.remap), "sync": args.input_sync, "warn": _warn}
         if args.command == "evaluate":
             steps = evaluate(args.bags, load_memory(args.memory), settings, phases=args.phases,

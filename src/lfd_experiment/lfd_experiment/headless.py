@@ -15,6 +15,7 @@ from lfd_critic.ranges import CritiqueRange, steps_in_ranges
 from lfd_learner.command import STOP
 from lfd_learner.controller import Controller, Step
 from lfd_learner.learner import Learner
+from lfd_learner.learner_settings import LearnerSettings
 from lfd_learner.memory import Memory
 from lfd_learner.parameter_file import node_parameters
 from lfd_sim.teacher import TeacherPolicy, TeacherRules
@@ -27,7 +28,6 @@ class HeadlessGraph:
     def __init__(self, parameters: Path) -> None:
         simulator = node_parameters(parameters, "simulator")
         teacher = node_parameters(parameters, "teacher")
-        learner = node_parameters(parameters, "learner")
         self.config = WorldConfig.from_parameters(simulator)
         self.world = World(self.config)
         limits, dt = self.config.limits, self.config.dt
@@ -36,11 +36,10 @@ class HeadlessGraph:
         rules = TeacherRules.from_parameters(teacher)
         self.teacher = Controller(TeacherPolicy(rules, limits, dt), limits, dt)
         self.teacher_phases = list(teacher["drive_phases"])
-        self.learner = Learner(Memory.empty(learner["lookup"]), limits, dt, kappa=learner["kappa"],
-                               cap=learner["cap"], traces_kept=learner["traces_kept"],
-                               from_first_command=learner["demonstration_from_first_command"])
-        self.learner_phases = list(learner["drive_phases"])
-        self.record_phases = list(learner["record_phases"])
+        settings = LearnerSettings.from_parameters(node_parameters(parameters, "learner"))
+        self.learner = Learner(Memory.empty(settings.lookup), settings)
+        self.learner_phases = settings.drive_phases
+        self.record_phases = settings.record_phases
         self._time_ns = self.reset_gap_ns  # as the simulator's lockstep clock
         self._next_episode_id = 1
 

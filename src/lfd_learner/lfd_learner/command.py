@@ -42,6 +42,18 @@ class Command:
 STOP = Command(0.0, 0.0)
 
 
+def control_period(control_rate: float) -> float:
+    """dt (s), the period every node of the graph steps at: 1 / control_rate (Hz).
+
+    Raises:
+        ValueError: the rate is not a finite number > 0.
+    """
+    if isinstance(control_rate, bool) or not isinstance(control_rate, (int, float)) \
+            or not (math.isfinite(control_rate) and control_rate > 0.0):
+        raise ValueError(f"control_rate must be a finite number > 0 (Hz), got {control_rate!r}")
+    return 1.0 / control_rate
+
+
 def clamp(value: float, low: float, high: float) -> float:
     return low if value < low else high if value > high else value
 

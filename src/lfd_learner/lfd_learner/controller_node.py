@@ -50,7 +50,7 @@ from rclpy.clock import ROSClock
 from rclpy.node import Node
 from std_srvs.srv import SetBool
 
-from lfd_learner.command import STOP, Command, Limits
+from lfd_learner.command import STOP, Command, Limits, control_period
 from lfd_learner.controller import Controller, NonFiniteObservation, Step
 from lfd_learner.inputs import BallPose, FrameError, Inputs, InputSync
 from lfd_learner.inputs import Odometry as OdometryReading
@@ -92,7 +92,7 @@ class ControllerNode(Node):
     def __init__(self, node_name: str, *, drive_phases: list[str], record_phases: list[str]) -> None:
         super().__init__(node_name)
         rate = self.declare_parameter("control_rate", 25.0).value
-        self.dt = 1.0 / rate
+        self.dt = control_period(rate)
         self.limits = Limits.from_parameters({f.name: self.declare_parameter(f.name, f.default).value
                                               for f in fields(Limits)})
         self.stamped_cmd = self.declare_parameter("stamped_cmd", False).value

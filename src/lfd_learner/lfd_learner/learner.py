@@ -11,11 +11,11 @@ from collections import OrderedDict
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 
-from lfd_learner.command import Limits
 from lfd_learner.controller import Controller, Step
 from lfd_learner.critique_update import Change, CritiquedStep, CritiqueError, critique_update
 from lfd_learner.demonstration import DemonstrationRecorder
 from lfd_learner.inputs import Inputs
+from lfd_learner.learner_settings import LearnerSettings
 from lfd_learner.memory import Memory
 from lfd_learner.policy import NearestNeighbourPolicy
 
@@ -34,13 +34,9 @@ class Trace:
 
 
 class Learner:
-    def __init__(self, memory: Memory, limits: Limits, dt: float, *, kappa: float = 0.1,
-                 cap: float = 1.0, traces_kept: int = 500, from_first_command: bool = True) -> None:
-        self.kappa = kappa
-        self.from_first_command = from_first_command
-        self.cap = cap
-        self.traces_kept = traces_kept
-        self.controller = Controller(None, limits, dt)
+    def __init__(self, memory: Memory, settings: LearnerSettings) -> None:
+        self.settings = settings
+        self.controller = Controller(None, settings.limits, settings.dt)
         self.use(memory)
         self._traces: OrderedDict[int, Trace] = OrderedDict()
 
@@ -62,7 +58,7 @@ class Learner:
         """An episode the learner drives starts: a fresh controller and trace."""
         self.controller.reset()
         self._traces[episode_id] = Trace()
-        while len(self._traces) > self.traces_kept:
+        while len(self._traces) > self.settings.traces_kept:
             self._traces.popitem(last=False)
 
     def step(self, episode_id: int, inputs: Inputs) -> Step:
@@ -89,8 +85,8 @@ class Learner:
 
     def recorder(self) -> DemonstrationRecorder:
         """A recorder for a demonstration under this learner's limits and control period."""
-        return DemonstrationRecorder(self.controller.limits, self.controller.dt,
-                                     self.from_first_command)
+        settings = self.settings
+        return DemonstrationRecorder(settings.limits, settings.dt, settings.from_first_command)
 
     def with_demonstration(self, episode_id: int, recorder: DemonstrationRecorder,
                            end_ns: int) -> Memory:
@@ -110,7 +106,7 @@ class Learner:
         trace = self._traces.get(episode_id)
         if trace is None:
             raise CritiqueError(f"episode {episode_id} is not one this learner drove "
-                                f"(it keeps the last {self.traces_kept})")
+                                f"(it keeps the last {self.settings.traces_kept})")
         if trace.end_ns is None:
             raise CritiqueError(f"episode {episode_id} has not ended")
         if len(steps) != len(labels):
@@ -124,4 +120,4 @@ class Learner:
                                 f"(numbered from 0); no step {unknown[0]}")
         critiqued = [CritiquedStep(by_index[i].observation, by_index[i].datapoints, float(g))
                      for i, g in sorted(zip(steps, labels, strict=True))]
-        return critique_update(self.memory, critiqued, self.kappa, self.cap)
+        return critique_update(self.memory, critiqued, self.settings.kappa, self.settings.cap)

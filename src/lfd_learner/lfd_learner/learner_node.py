@@ -40,6 +40,7 @@ from lfd_learner.controller_node import ControllerNode, Episode, Role
 from lfd_learner.critique_update import CritiqueError
 from lfd_learner.demonstration import DemonstrationRecorder
 from lfd_learner.learner import Learner
+from lfd_learner.learner_settings import LearnerSettings
 from lfd_learner.memory import Memory
 from lfd_learner.memory_file import MemoryFileError, load_memory, save_memory
 from lfd_learner.messages import decision_msg, set_time, to_time
@@ -67,12 +68,15 @@ class LearnerNode(ControllerNode):
         super().__init__("learner", drive_phases=["critique", "test"], record_phases=["train"])
         memory_file = self.declare_parameter("memory_file", "~/.ros/lfd/memory.npz").value
         self.memory_file = Path(memory_file).expanduser()
-        lookup = self.declare_parameter("lookup", "grouped").value
-        kappa = self.declare_parameter("kappa", 0.1).value
-        cap = self.declare_parameter("cap", 1.0).value
-        traces_kept = self.declare_parameter("traces_kept", 500).value
+        self.declare_parameter("lookup", "grouped")
+        self.declare_parameter("kappa", 0.1)
+        self.declare_parameter("cap", 1.0)
+        self.declare_parameter("traces_kept", 500)
         self.demonstration_grace = self.declare_parameter("demonstration_grace", 1.0).value
-        from_first_command = self.declare_parameter("demonstration_from_first_command", True).value
+        self.declare_parameter("demonstration_from_first_command", True)
+        settings = LearnerSettings.from_parameters(
+            {name: self.get_parameter(name).value for name in LearnerSettings.parameter_names()})
+        lookup = settings.lookup
 
         if self.memory_file.exists():
             memory = load_memory(self.memory_file)  # a bad file stops the node with its reason
@@ -84,8 +88,7 @@ class LearnerNode(ControllerNode):
         else:
             memory = Memory.empty(lookup)
             self.get_logger().info(f"no memory at {self.memory_file} yet: demonstrate the task")
-        self.learner = Learner(memory, self.limits, self.dt, kappa=kappa, cap=cap,
-                               traces_kept=traces_kept, from_first_command=from_first_command)
+        self.learner = Learner(memory, settings)
         self.controller = self.learner.controller
 
         self._recording: tuple[Episode, DemonstrationRecorder] | None = None

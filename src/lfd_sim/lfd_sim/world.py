@@ -21,7 +21,7 @@ from collections.abc import Mapping
 from dataclasses import dataclass
 from enum import IntEnum
 
-from lfd_learner.command import Command, Limits
+from lfd_learner.command import Command, Limits, control_period
 from lfd_learner.geometry import Pose2D, quaternion_from_yaw, wrap_angle, yaw_from_quaternion
 from lfd_learner.inputs import Inputs
 
@@ -80,7 +80,7 @@ class WorldConfig:
         p = {name: float(value) for name, value in parameters.items()  # type: ignore[arg-type]
              if isinstance(value, (int, float)) and not isinstance(value, bool)}
         return cls(
-            dt=1.0 / p["control_rate"],
+            dt=control_period(p["control_rate"]),
             limits=Limits.from_parameters(p),
             alpha=p["alpha"],
             ball_speed_max=p["ball_speed_max"],

@@ -1,0 +1,88 @@
+"""What a Learner runs with, read from a node's parameters in one place.
+
+The learner node (from its declared parameters), the headless graph and the offline tools (from
+the learner's section of a parameter file, with `/**`) all build their Learner from
+LearnerSettings.from_parameters, so that the same parameters give the same learner. A new
+option of the learner is a field here, its parameter in PARAMETERS' mapping and config/lfd.yaml.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass, fields
+
+from lfd_learner.command import Limits, control_period
+from lfd_learner.memory import LOOKUPS
+
+
+@dataclass(frozen=True)
+class LearnerSettings:
+    limits: Limits  # Table 1
+    dt: float  # s, the control period: 1 / control_rate
+    lookup: str = "grouped"  # LOOKUPS
+    kappa: float = 0.1  # Eq. 3: m += min(cap, kappa / D)
+    cap: float = 1.0
+    traces_kept: int = 500  # executions whose decision traces are kept for critique
+    drive_phases: tuple[str, ...] = ("critique", "test")
+    record_phases: tuple[str, ...] = ("train",)
+    from_first_command: bool = True  # parameter demonstration_from_first_command
+
+    def __post_init__(self) -> None:
+        if self.lookup not in LOOKUPS:
+            raise ValueError(f"unknown lookup {self.lookup!r}; known: {', '.join(LOOKUPS)}")
+        for name in ("kappa", "cap"):
+            value = getattr(self, name)
+            if not (math.isfinite(value) and value > 0.0):
+                raise ValueError(f"{name} must be finite and > 0, got {value!r}")
+        if self.traces_kept < 1:
+            raise ValueError(f"traces_kept must be >= 1, got {self.traces_kept!r}")
+
+    @classmethod
+    def from_parameters(cls, parameters: Mapping[str, object]) -> LearnerSettings:
+        """The settings of a learner node with these parameters (names as in config/lfd.yaml).
+
+        Raises:
+            KeyError: a parameter is missing (parameter_names lists them).
+            ValueError: a parameter is out of range or of the wrong type.
+        """
+        missing = [name for name in cls.parameter_names() if name not in parameters]
+        if missing:
+            raise KeyError(f"the learner's parameters lack {', '.join(missing)}")
+        p = parameters
+        return cls(
+            limits=Limits.from_parameters(p),
+            dt=control_period(p["control_rate"]),  # type: ignore[arg-type]
+            lookup=str(p["lookup"]),
+            kappa=_number(p, "kappa"),
+            cap=_number(p, "cap"),
+            traces_kept=int(_number(p, "traces_kept")),
+            drive_phases=_strings(p, "drive_phases"),
+            record_phases=_strings(p, "record_phases"),
+            from_first_command=bool(p["demonstration_from_first_command"]),
+        )
+
+    @staticmethod
+    def parameter_names() -> tuple[str, ...]:
+        """The parameters from_parameters reads."""
+        return ("control_rate", *(f.name for f in fields(Limits)), "lookup", "kappa", "cap",
+                "traces_kept", "drive_phases", "record_phases", "demonstration_from_first_command")
+
+    @property
+    def dt_ns(self) -> int:
+        return round(self.dt * 1e9)
+
+
+def _number(parameters: Mapping[str, object], name: str) -> float:
+    value = parameters[name]
+    if isinstance(value, bool) or not isinstance(value, (int, float)):
+        raise ValueError(f"{name} must be a number, got {value!r}")
+    return float(value)
+
+
+def _strings(parameters: Mapping[str, object], name: str) -> tuple[str, ...]:
+    value = parameters[name]
+    if not isinstance(value, Sequence) or isinstance(value, str) or \
+            not all(isinstance(item, str) for item in value):
+        raise ValueError(f"{name} must be a list of strings, got {value!r}")
+    return tuple(value)
