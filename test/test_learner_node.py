@@ -792,3 +792,27 @@ def test_a_marked_demonstration_next_to_a_real_base_grows_the_memory(
     assert during in ([], [STOP])
     world.publish(stamp_of(start_ns, 31), run[31])  # driving again, with M grown
     assert wait_for(lambda: any(c != STOP for c in world.commands_at(stamp_of(start_ns, 31))), TIMEOUT)
+
+
+# --- Joining a running graph -----------------------------------------------------------------
+
+
+def test_a_late_learner_reads_the_episode_history_quietly(
+        world: World, node_processes: list, tmp_path: Path) -> None:
+    """The transient-local history of lfd/episode that a learner joining a running graph gets:
+    one info line, no error per old episode (it logged one for each train episode it did not
+    see run), and it follows the next episode."""
+    for episode_id in range(1, 13):
+        start_ns = episode_id * 10 * 1_000_000_000
+        phase = "train" if episode_id % 2 else "test"
+        world.start_episode(episode_id, start_ns, phase)
+        world.end_episode(episode_id, start_ns, 40, phase)
+    process = start_learner(node_processes, tmp_path, saved_memory(tmp_path))
+    world.wait_for_learner()
+    start_ns = 200 * 1_000_000_000
+    decisions = world.run_episode(13, start_ns, states(20))
+    assert [d.step for d in decisions] == list(range(20))
+    time.sleep(1.5)  # beyond demonstration_grace, after which an incomplete train episode is logged
+    log = log_text(process)
+    assert log.count("did not see run") == 1, log
+    assert "ERROR" not in log and "not recorded" not in log, log

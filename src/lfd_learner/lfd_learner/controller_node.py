@@ -11,13 +11,8 @@ When a control step is taken (parameter input_sync):
 
 Episodes (parameter follow_episodes): the node acts in the episodes whose phase is one of
 drive_phases (and the learner records in its record_phases), on the inputs stamped from the
-episode's start to its end. Inputs that arrive before the START event of their episode wait for
-it, so the first step of an episode never runs on the last one's state, whatever order the
-topics arrive in: inputs stamped after the current episode's end, and, before an episode's first
-step, inputs stamped more than input_timeout after its start (an episode's first step is its
-start state) wait as belonging to a later episode. The latter is what a node that joins a
-running graph sees: the history of episode events (transient local) comes in while the current
-inputs already arrive. With follow_episodes false the node drives whenever it is enabled.
+episode's start to its end, as episode_gate.py decides. With follow_episodes false the node
+drives whenever it is enabled.
 
 Safety: the node sends a zero command, at every control tick, while it should be driving and
 the inputs of its last step (the older of their odometry and ball pose) are older than
@@ -37,10 +32,8 @@ it withdraws a command of its own in force as it does on leaving an episode it d
 
 from __future__ import annotations
 
-import enum
-from collections import deque
 from collections.abc import Callable
-from dataclasses import dataclass, fields
+from dataclasses import fields
 
 import numpy as np
 from geometry_msgs.msg import PoseStamped, Twist, TwistStamped
@@ -52,6 +45,7 @@ from std_srvs.srv import SetBool
 
 from lfd_learner.command import STOP, Command, Limits, control_period
 from lfd_learner.controller import Controller, NonFiniteObservation, Step
+from lfd_learner.episode_gate import Episode, EpisodeGate, Role
 from lfd_learner.inputs import BallPose, FrameError, Inputs, InputSync
 from lfd_learner.inputs import Odometry as OdometryReading
 from lfd_learner.messages import (
@@ -62,28 +56,6 @@ from lfd_learner.messages import (
 from lfd_learner.nodes import COMMAND_QOS, EVENT_QOS, INPUT_QOS
 from lfd_learner.serialized import ball_from_data, odometry_from_data
 from lfd_msgs.msg import EpisodeEvent
-
-_PENDING = 1000  # inputs kept while waiting for their episode's START (40 s at 25 Hz)
-
-
-class Role(enum.Enum):
-    IDLE = "idle"
-    DRIVE = "drive"
-    RECORD = "record"
-
-
-@dataclass
-class Episode:
-    """The episode the node knows of, from its START (and END) events."""
-
-    episode_id: int
-    phase: str
-    role: Role
-    start_ns: int
-    end_ns: int | None = None
-    outcome: int = EpisodeEvent.OUTCOME_NONE
-    steps: int = 0
-    begun: bool = False  # its first step (its start state) was taken
 
 
 class ControllerNode(Node):
@@ -102,18 +74,19 @@ class ControllerNode(Node):
         timeout = self.declare_parameter("input_timeout", 2.0 / rate).value
         self.input_timeout_ns = round(timeout * 1e9)
         self.follow_episodes = self.declare_parameter("follow_episodes", True).value
-        self.drive_phases = self._string_list("drive_phases", drive_phases)
-        self.record_phases = self._string_list("record_phases", record_phases)
+        drive_phases = self._string_list("drive_phases", drive_phases)
+        record_phases = self._string_list("record_phases", record_phases)
         self.enabled = self.declare_parameter("enabled", True).value
         self.demonstrating = False  # a person drives: record, whatever the episode's phase
 
         self.controller = Controller(None, self.limits, self.dt)
         self.sync = InputSync(exact=sync == "exact")
-        self.episode: Episode | None = None
-        self._pending: deque[Inputs] = deque(maxlen=_PENDING)
+        self.gate = EpisodeGate(drive_phases, record_phases, self.input_timeout_ns,
+                                follow=self.follow_episodes)
         self._acted_ns: int | None = None  # Inputs.oldest_ns of the last step driven
         self._stopped = False  # the last command sent was a stop for lack of inputs
         self._moving = False  # the last command sent was not a stop
+        self._unseen_logged = False  # an episode it took no step of was logged
 
         self._cmd_type = TwistStamped if self.stamped_cmd else Twist
         self.cmd_publisher = self.create_publisher(self._cmd_type, "cmd_vel", COMMAND_QOS)
@@ -189,18 +162,12 @@ class ControllerNode(Node):
             self.get_logger().error(str(error), throttle_duration_sec=1.0)
             return None
 
+    @property
+    def episode(self) -> Episode | None:
+        return self.gate.episode
+
     def _on_inputs(self, inputs: Inputs) -> None:
-        if not self.follow_episodes:
-            self._act(inputs, None, Role.RECORD if self.demonstrating else Role.DRIVE)
-            return
-        episode = self.episode
-        if (episode is None or inputs.stamp_ns < episode.start_ns
-                or (episode.end_ns is not None and inputs.stamp_ns > episode.end_ns)
-                or (not episode.begun and inputs.stamp_ns - episode.start_ns > self.input_timeout_ns)):
-            self._pending.append(inputs)
-            return
-        episode.begun = True
-        role = Role.RECORD if self.demonstrating else episode.role
+        role, episode = self.gate.admit(inputs, self.demonstrating)
         if role is not Role.IDLE:
             self._act(inputs, episode, role)
 
@@ -243,58 +210,41 @@ class ControllerNode(Node):
 
     # Episodes -----------------------------------------------------------------------------
 
-    def role_of(self, phase: str) -> Role:
-        if phase in self.drive_phases:
-            return Role.DRIVE
-        if phase in self.record_phases:
-            return Role.RECORD
-        return Role.IDLE
-
     def _on_episode(self, msg: EpisodeEvent) -> None:
         if not self.follow_episodes:
             return  # it drives whenever enabled; an episode's START must not reset it mid-drive
         if msg.event == EpisodeEvent.START:
-            episode = Episode(msg.episode_id, msg.phase, self.role_of(msg.phase),
-                              to_ns(msg.start_stamp))
-            self.episode = episode
+            episode, pending = self.gate.on_start(msg.episode_id, msg.phase, to_ns(msg.start_stamp))
             self.controller.reset()
             self.on_episode_start(episode)
             self._acted_ns = None
-            pending = list(self._pending)
-            self._pending.clear()
             for inputs in pending:
-                if inputs.stamp_ns >= episode.start_ns:
-                    self._on_inputs(inputs)
-        elif self.episode is not None and msg.episode_id == self.episode.episode_id:
-            self.episode.end_ns = to_ns(msg.end_stamp)
-            self.episode.outcome = msg.outcome
-            self.episode.steps = msg.steps
-            if self._moving:
-                # Stamped as the episode's last state, which no command answers: a stop stamped
-                # with the node's clock, when that lags, would count as the last step's command
-                # (a recorded demonstration's, demonstration.py).
-                self._withdraw(self.episode.end_ns)
-            self.on_episode_end(self.episode)
-
-    def _active_role(self) -> Role | None:
-        """What the node does now: drive or record in a running episode (always drive when not
-        following episodes), or nothing."""
-        if not self.follow_episodes:
-            return Role.RECORD if self.demonstrating else Role.DRIVE
-        episode = self.episode
-        if episode is None or episode.end_ns is not None:
-            return None
-        if self.demonstrating:
-            return Role.RECORD
-        return None if episode.role is Role.IDLE else episode.role
+                self._on_inputs(inputs)
+            return
+        ended = self.gate.on_end(msg.episode_id, to_ns(msg.end_stamp), msg.outcome, msg.steps)
+        if ended is None:
+            return
+        if not ended.begun and not self._unseen_logged:
+            # The history of lfd/episode (transient local) that a node joining a running graph
+            # gets: one line, not one per episode.
+            self._unseen_logged = True
+            self.get_logger().info(f"episode {ended.episode_id} ended before this node took a step "
+                                   "of it: episodes it did not see run (the lfd/episode history of "
+                                   "a running graph it joined) are passed over")
+        if self._moving:
+            # Stamped as the episode's last state, which no command answers: a stop stamped
+            # with the node's clock, when that lags, would count as the last step's command
+            # (a recorded demonstration's, demonstration.py).
+            self._withdraw(ended.end_ns)
+        self.on_episode_end(ended)
 
     def _driving(self) -> bool:
-        return self._active_role() is Role.DRIVE
+        return self.gate.active_role(self.demonstrating) is Role.DRIVE
 
     # Control timer ------------------------------------------------------------------------
 
     def _on_tick(self) -> None:
-        role = self._active_role()
+        role = self.gate.active_role(self.demonstrating)
         if role is None:
             return
         if not self.sync.exact:

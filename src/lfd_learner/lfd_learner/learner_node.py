@@ -36,9 +36,10 @@ from std_srvs.srv import SetBool
 
 from lfd_learner.command import Command
 from lfd_learner.controller import Step
-from lfd_learner.controller_node import ControllerNode, Episode, Role
+from lfd_learner.controller_node import ControllerNode
 from lfd_learner.critique_update import CritiqueError
 from lfd_learner.demonstration import DemonstrationRecorder
+from lfd_learner.episode_gate import Episode, Role
 from lfd_learner.learner import Learner
 from lfd_learner.learner_settings import LearnerSettings
 from lfd_learner.memory import Memory
@@ -150,7 +151,9 @@ class LearnerNode(ControllerNode):
         if episode.role is Role.DRIVE:
             self.learner.end_episode(episode.episode_id, episode.end_ns)
         if self._recording is not None and self._recording[0] is episode:
-            if self._demonstration_complete():
+            if not episode.begun:
+                self._recording = None  # one it did not see run (ControllerNode logs it)
+            elif self._demonstration_complete():
                 self._finish_demonstration()
             elif self._grace_timer is None:
                 # On the steady clock: sim time stands still after a lockstep run's last step.
