@@ -9,11 +9,11 @@ from dataclasses import dataclass, replace
 import numpy as np
 import pytest
 from critic_records import DT_NS, decisions_at, straight_record
-from lfd_critic.episode import EpisodeError, EpisodeInfo, EpisodeRecord, EpisodeStore
+from lfd_critic.episode import EpisodeError, EpisodeRecord, EpisodeStore
 from lfd_learner.controller import Step
 from lfd_learner.geometry import Pose2D
 from lfd_learner.inputs import BallPose, Odometry
-from lfd_sim.world import InitialCondition, Outcome
+from lfd_sim.world import EpisodeInfo, InitialCondition, Outcome
 
 INITIAL = InitialCondition(3.0, 2.0, -1.0, -0.5, set="critiq", index=7)
 

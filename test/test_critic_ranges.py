@@ -8,7 +8,7 @@ from dataclasses import replace
 import numpy as np
 import pytest
 from critic_records import DT_NS, START_NS, straight_record
-from lfd_critic.ranges import CritiqueError, CritiqueRange, steps_in_ranges
+from lfd_critic.ranges import CritiqueRange, RangeError, steps_in_ranges
 
 DT = 0.04
 RECORD = straight_record(steps=50)  # 2 s, decisions at 0, 0.04, ..., 1.96 s
@@ -36,7 +36,7 @@ def test_the_last_state_has_no_decision() -> None:
     assert duration == pytest.approx(2.0)
     steps, _ = steps_in_ranges(RECORD, [CritiqueRange(duration - DT, duration, 0.0)])
     assert steps == [49]  # the decision at 1.96 s; the state at 2.0 s has none
-    with pytest.raises(CritiqueError, match="covers no step"):
+    with pytest.raises(RangeError, match="covers no step"):
         steps_in_ranges(RECORD, [CritiqueRange(duration - 0.02, duration, 0.0)])
     steps, _ = steps_in_ranges(RECORD, [CritiqueRange(0.0, duration, 1.0)])
     assert steps == list(range(50))
@@ -84,13 +84,13 @@ def test_steps_are_found_by_stamp_not_by_index() -> None:
     ([CritiqueRange(0.0, 0.5, 0.0), CritiqueRange(0.01, 0.03, 0.0)], "covers no step"),
 ])
 def test_bad_critiques_are_refused(ranges: list[CritiqueRange], message: str) -> None:
-    with pytest.raises(CritiqueError, match=message):
+    with pytest.raises(RangeError, match=message):
         steps_in_ranges(RECORD, ranges)
 
 
 def test_an_episode_the_learner_did_not_drive_has_nothing_to_critique() -> None:
     record = straight_record(with_decisions=False)
-    with pytest.raises(CritiqueError, match="no decisions of the learner"):
+    with pytest.raises(RangeError, match="no decisions of the learner"):
         steps_in_ranges(record, [CritiqueRange(0.0, 1.0, 0.0)])
 
 

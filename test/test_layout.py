@@ -17,6 +17,7 @@ import contextlib
 import functools
 import importlib
 import importlib.metadata
+import inspect
 import os
 import runpy
 import xml.etree.ElementTree as ElementTree
@@ -217,3 +218,19 @@ def test_every_setting_in_the_file_is_a_declared_parameter_with_the_files_value(
     shared = set(document["/**"]["ros__parameters"])
     undeclared = {key for key in shared if not any(key in parameters for parameters in declared.values())}
     assert not undeclared, f"no node declares the shared parameters {sorted(undeclared)}"
+
+
+ERROR_BASES = {"lfd_learner": "LfdLearnerError", "lfd_sim": "LfdSimError", "lfd_critic": "LfdCriticError",
+               "lfd_bag": "LfdBagError", "lfd_experiment": "LfdExperimentError"}
+
+
+@pytest.mark.parametrize("package", sorted(ERROR_BASES))
+def test_every_error_of_a_package_derives_from_its_base(package: str) -> None:
+    base = getattr(importlib.import_module(f"{package}.errors"), ERROR_BASES[package])
+    modules = sorted(p.stem for p in (REPO / "src" / package / package).glob("*.py") if p.stem != "__init__")
+    errors = [value for name in modules
+              for value in vars(importlib.import_module(f"{package}.{name}")).values()
+              if inspect.isclass(value) and issubclass(value, BaseException)
+              and value.__module__ == f"{package}.{name}"]
+    assert errors, package
+    assert [e.__name__ for e in errors if not issubclass(e, base)] == []

@@ -7,7 +7,7 @@ import math
 
 import numpy as np
 import pytest
-from lfd_critic.episode import EpisodeInfo, EpisodeRecord
+from lfd_critic.episode import EpisodeRecord
 from lfd_critic.page_api import (
     PageRequestError,
     episode_id_of,
@@ -19,7 +19,7 @@ from lfd_critic.page_api import (
 from lfd_critic.ranges import CritiqueRange
 from lfd_learner.command import Command
 from lfd_learner.controller import Step
-from lfd_sim.world import Bounds, InitialCondition, Outcome
+from lfd_sim.world import Bounds, EpisodeInfo, InitialCondition, Outcome
 
 DT_NS = 40_000_000
 

@@ -123,11 +123,11 @@ def test_a_failing_configuration_keeps_the_others(tmp_path: Path) -> None:
                              *files(CONFIG, tmp_path, methods))
     assert code == 1
     assert set(document["failures"]) == {f"no_demonstrations/default/seed-{s}" for s in SEEDS}
-    assert all("CritiqueError" in reason for reason in document["failures"].values())
+    assert all("RangeError" in reason for reason in document["failures"].values())
     assert list(document["configurations"]) == ["paper/default"]
     assert document["configurations"]["paper/default"]["figures"]["success.test.final"]["n"] == 2
     report = (tmp_path / "failing" / "compare.md").read_text()
-    assert "no_demonstrations/default/seed-1: CritiqueError" in report
+    assert "no_demonstrations/default/seed-1: RangeError" in report
 
 
 BAD = {

@@ -13,8 +13,8 @@ import sys
 import time
 from pathlib import Path
 
+from lfd_bag.bag_contents import RecordedDemonstration, read_recording
 from lfd_bag.offline_cli import main as offline
-from lfd_bag.recording import RecordedDemonstration, read_recording
 from lfd_experiment.graph import NodeProcess, executable_path, node_process, ros_arguments
 from lfd_learner.memory_file import load_memory
 from lfd_learner.nodes import EVENT_QOS

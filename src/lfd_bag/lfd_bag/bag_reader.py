@@ -27,10 +27,11 @@ from mcap.stream_reader import CRCValidationError, StreamReader
 from rclpy.serialization import deserialize_message
 from zstandard import ZstdError
 
+from lfd_bag.errors import LfdBagError
 from lfd_bag.schema import QosProfile, SchemaError, qos_profiles_from_yaml, split_type_name
 
 
-class BagReadError(Exception):
+class BagReadError(LfdBagError):
     """A bag could not be read: missing, not rosbag2 MCAP, or a type is not installed."""
 
 

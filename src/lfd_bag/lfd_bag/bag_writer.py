@@ -38,6 +38,7 @@ from mcap.data_stream import RecordBuilder
 from mcap.records import DataEnd, Footer
 from mcap.writer import CompressionType, Writer
 
+from lfd_bag.errors import LfdBagError
 from lfd_bag.schema import QosProfile, message_definition, qos_profiles_to_yaml, split_type_name
 from lfd_bag.schema import type_hash as installed_type_hash
 
@@ -50,7 +51,7 @@ _MCAP_MAGIC = b"\x89MCAP0\r\n"
 _LIBRARY = f"lfd_bag; python mcap {version('mcap')}"
 
 
-class BagError(Exception):
+class BagError(LfdBagError):
     """A bag could not be written: it exists already, or a topic or message is not valid."""
 
 

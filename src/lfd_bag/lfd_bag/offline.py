@@ -3,7 +3,7 @@ exact rebuild of a learner's memory from its demonstrations and critiques, and t
 of a memory on recorded steps.
 
 Everything runs the code the live learner runs (learner_node.py, controller_node.py): steps from
-lfd_learner.inputs.InputSync (recording.py), observations from Controller.observe with the
+lfd_learner.inputs.InputSync (bag_contents.py), observations from Controller.observe with the
 controller reset at every episode's start, demonstrations from DemonstrationRecorder added with
 Learner.with_demonstration, critiques applied with Learner.critique. Settings come from the
 learner's section (with `/**`) of a parameter file: control_rate, the Table 1 limits, lookup,
@@ -65,7 +65,7 @@ from lfd_learner.memory import Memory
 from lfd_learner.parameter_file import ParameterFileError, node_parameters
 from lfd_learner.policy import NearestNeighbourPolicy
 
-from lfd_bag.recording import (
+from lfd_bag.bag_contents import (
     OfflineError,
     RecordedCommand,
     RecordedCritique,

@@ -18,8 +18,8 @@ from lfd_learner.atomic_file import write_atomically
 from lfd_learner.memory import LOOKUPS, Memory
 from lfd_learner.memory_file import MemoryFileError, load_memory, save_memory
 
+from lfd_bag.bag_contents import TOPICS, OfflineError, Sync, parse_remaps
 from lfd_bag.offline import EvaluatedStep, build_memory, evaluate, read_settings, rebuild_memory
-from lfd_bag.recording import TOPICS, OfflineError, Sync, parse_remaps
 
 CSV_COLUMNS = ("episode", "phase", "step", "stamp_ns", "recorded_v", "recorded_omega", "policy_v",
                "policy_omega", "datapoints", "distances")

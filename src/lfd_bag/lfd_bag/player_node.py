@@ -47,6 +47,7 @@ from rclpy.time import Time
 from rosgraph_msgs.msg import Clock
 
 from lfd_bag.bag_reader import BagReadError, RawMessage, message_type, read_raw, read_topics
+from lfd_bag.errors import LfdBagError
 from lfd_bag.qos import publisher_qos
 
 CLOCK_TOPIC = "/clock"
@@ -58,7 +59,7 @@ _MESSAGE_TIMES: dict[str, Callable[[RawMessage], int]] = {
 }
 
 
-class PlayerError(RuntimeError):
+class PlayerError(LfdBagError, RuntimeError):
     """The bag cannot be replayed, or its subscribers did not appear."""
 
 

@@ -25,6 +25,8 @@ from typing import Any, TypeVar
 import yaml
 from ament_index_python.packages import PackageNotFoundError, get_package_share_directory
 
+from lfd_bag.errors import LfdBagError
+
 # rosbag2_cpp's PACKAGE_TYPENAME_REGEX: `pkg/Type` or `pkg/msg/Type`.
 _TYPE_NAME = re.compile(r"^([a-zA-Z0-9_]+)/(?:msg/)?([a-zA-Z0-9_]+)$")
 # rosbag2_cpp's MSG_FIELD_TYPE_REGEX: the type at the start of a line of a .msg file. It also
@@ -41,7 +43,7 @@ INFINITE_NS = 2**63 - 1
 """RMW_DURATION_INFINITE, the duration of a policy without limit, in nanoseconds."""
 
 
-class SchemaError(LookupError):
+class SchemaError(LfdBagError, LookupError):
     """A type's definition or hash is not installed, or a QoS profile cannot be understood."""
 
 

@@ -32,6 +32,7 @@ from rclpy.node import Node
 from std_srvs.srv import SetBool
 
 from lfd_critic.auto_critic import AutoCritic, AutoCriticConfig
+from lfd_critic.errors import LfdCriticError
 from lfd_critic.messages import range_msg, record_from_response
 from lfd_critic.ranges import CritiqueRange
 from lfd_msgs.msg import EpisodeEvent
@@ -40,7 +41,7 @@ from lfd_msgs.srv import Critique, GetEpisode, ListEpisodes
 ANSWER_TIMEOUT = 30.0  # s for an answer: a critique waits for the learner (the critic's learner_timeout)
 
 
-class TeachError(RuntimeError):
+class TeachError(LfdCriticError, RuntimeError):
     """What to tell the person when a command cannot be done."""
 
 

@@ -45,6 +45,7 @@ from lfd_learner.messages import (
 )
 from lfd_learner.nodes import EVENT_QOS, spin
 from lfd_learner.serialized import ball_from_data, decision_from_data, odometry_from_data
+from lfd_sim.messages import episode_event_msg, episode_info_from_msg
 from nav_msgs.msg import Odometry
 from rcl_interfaces.msg import ParameterDescriptor, ParameterType
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
@@ -53,19 +54,18 @@ from rclpy.qos import QoSProfile, ReliabilityPolicy
 
 from lfd_critic.critique_log import CritiqueEntry, CritiqueLog
 from lfd_critic.episode import DECISION_PHASES, EpisodeError, EpisodeStore
+from lfd_critic.errors import LfdCriticError
 from lfd_critic.messages import (
-    episode_event_msg,
-    episode_info_from_msg,
     fill_get_episode,
     range_from_msg,
 )
-from lfd_critic.ranges import CritiqueError, steps_in_ranges
+from lfd_critic.ranges import RangeError, steps_in_ranges
 from lfd_msgs.msg import Critique as CritiqueMsg
 from lfd_msgs.msg import Decision, EpisodeEvent
 from lfd_msgs.srv import ApplyCritique, Critique, GetEpisode, ListEpisodes
 
 
-class LearnerError(RuntimeError):
+class LearnerCallError(LfdCriticError, RuntimeError):
     """The learner did not answer, or refused the critique."""
 
 
@@ -91,18 +91,18 @@ class LearnerClient:
         """The learner's answer.
 
         Raises:
-            LearnerError: no learner serves the service, or none answered within timeout s.
+            LearnerCallError: no learner serves the service, or none answered within timeout s.
         """
         deadline = time.monotonic() + timeout
         if not self.client.wait_for_service(timeout_sec=timeout):
-            raise LearnerError(f"no learner answers {self.client.srv_name} (waited {timeout:g} s): "
+            raise LearnerCallError(f"no learner answers {self.client.srv_name} (waited {timeout:g} s): "
                                "nothing was applied")
         answered = threading.Event()
         future = self.client.call_async(request)
         future.add_done_callback(lambda _: answered.set())
         if not answered.wait(max(0.0, deadline - time.monotonic())):
             self.client.remove_pending_request(future)
-            raise LearnerError(f"the learner did not answer {self.client.srv_name} within {timeout:g} s: "
+            raise LearnerCallError(f"the learner did not answer {self.client.srv_name} within {timeout:g} s: "
                                "the critique was not logged, but the learner may still apply it "
                                "(see lfd/memory)")
         return future.result()
@@ -191,8 +191,8 @@ class CriticNode(Node):
             answer = self.learner.call(ApplyCritique.Request(episode_id=episode_id, steps=steps, g=labels),
                                        self.learner_timeout)
             if not answer.success:
-                raise LearnerError(f"the learner refused the critique: {answer.message}")
-        except (EpisodeError, CritiqueError, LearnerError) as error:
+                raise LearnerCallError(f"the learner refused the critique: {answer.message}")
+        except (EpisodeError, RangeError, LearnerCallError) as error:
             self.get_logger().warning(f"critique of episode {episode_id} refused: {error}")
             response.success, response.message = False, str(error)
             return response

@@ -22,10 +22,11 @@ import os
 from dataclasses import dataclass
 from pathlib import Path
 
+from lfd_critic.errors import LfdCriticError
 from lfd_critic.ranges import CritiqueRange
 
 
-class CritiqueLogError(ValueError):
+class CritiqueLogError(LfdCriticError, ValueError):
     """A log line that is not a critique; says which file and line."""
 
 

@@ -33,13 +33,15 @@ from dataclasses import dataclass, field
 import numpy as np
 from lfd_learner.controller import Step
 from lfd_learner.inputs import BallPose, FrameError, Odometry, pair
-from lfd_sim.world import InitialCondition, Outcome
+from lfd_sim.world import EpisodeInfo, InitialCondition, Outcome
+
+from lfd_critic.errors import LfdCriticError
 
 DECISION_PHASES = ("critique", "test")
 _PENDING = 4096  # states (per input) and decisions kept while their episode is not known yet
 
 
-class EpisodeError(LookupError):
+class EpisodeError(LfdCriticError, LookupError):
     """An episode that is not known, still running, or not completely received."""
 
 
@@ -94,19 +96,6 @@ class EpisodeRecord:
     def times(self) -> np.ndarray:
         """Each state's time in s from the episode's start (the times critique ranges use)."""
         return (self.stamps_ns - self.start_ns) / 1e9
-
-
-@dataclass(frozen=True)
-class EpisodeInfo:
-    """What an episode's events say about it; end_ns is None while it runs."""
-
-    episode_id: int
-    phase: str
-    initial: InitialCondition
-    start_ns: int
-    end_ns: int | None = None
-    outcome: Outcome = Outcome.NONE
-    steps: int = 0
 
 
 @dataclass

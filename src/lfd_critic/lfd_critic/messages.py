@@ -7,28 +7,14 @@ import numpy as np
 from geometry_msgs.msg import PoseStamped
 from lfd_learner.geometry import quaternion_from_yaw, yaw_from_quaternion
 from lfd_learner.messages import decision_msg, step_from_decision, to_ns, to_time
-from lfd_sim.messages import episode_event_msg as sim_episode_event_msg
-from lfd_sim.messages import initial_condition_from_msg
-from lfd_sim.world import Outcome
+from lfd_sim.messages import episode_event_msg, episode_info_from_msg
+from lfd_sim.world import EpisodeInfo
 from nav_msgs.msg import Path
 
-from lfd_critic.episode import EpisodeInfo, EpisodeRecord
+from lfd_critic.episode import EpisodeRecord
 from lfd_critic.ranges import CritiqueRange
 from lfd_msgs.msg import CritiqueRange as CritiqueRangeMsg
-from lfd_msgs.msg import EpisodeEvent
 from lfd_msgs.srv import GetEpisode
-
-
-def episode_info_from_msg(msg: EpisodeEvent) -> EpisodeInfo:
-    end = to_ns(msg.end_stamp) if msg.event == EpisodeEvent.END else None
-    return EpisodeInfo(msg.episode_id, msg.phase, initial_condition_from_msg(msg.initial_condition),
-                       to_ns(msg.start_stamp), end, Outcome(msg.outcome), msg.steps)
-
-
-def episode_event_msg(info: EpisodeInfo) -> EpisodeEvent:
-    """The END event of a finished episode, the START event of a running one."""
-    return sim_episode_event_msg(info.episode_id, info.phase, info.initial, info.start_ns, info.end_ns,
-                                 info.outcome, info.steps)
 
 
 def range_from_msg(msg: CritiqueRangeMsg) -> CritiqueRange:

@@ -22,9 +22,10 @@ from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
-from lfd_sim.world import Bounds
+from lfd_sim.world import Bounds, EpisodeInfo
 
-from lfd_critic.episode import EpisodeInfo, EpisodeRecord
+from lfd_critic.episode import EpisodeRecord
+from lfd_critic.errors import LfdCriticError
 from lfd_critic.ranges import CritiqueRange
 
 MAX_RANGES = 100
@@ -32,7 +33,7 @@ MAX_SOURCE = 64  # characters
 MAX_BODY = 64 * 1024  # bytes of a request
 
 
-class PageRequestError(ValueError):
+class PageRequestError(LfdCriticError, ValueError):
     """A request of the page that cannot be taken; the message says why, in one line."""
 
 

@@ -43,6 +43,7 @@ from aiohttp import WSMsgType, web
 from ament_index_python.packages import get_package_share_directory
 from lfd_learner.nodes import EVENT_QOS, STATUS_QOS
 from lfd_learner.parameter_file import node_parameters
+from lfd_sim.messages import episode_info_from_msg
 from lfd_sim.world import WorldConfig
 from rclpy.client import Client
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
@@ -50,7 +51,8 @@ from rclpy.node import Node
 from rclpy.signals import SignalHandlerOptions
 from std_srvs.srv import SetBool
 
-from lfd_critic.messages import episode_info_from_msg, range_msg, record_from_response
+from lfd_critic.errors import LfdCriticError
+from lfd_critic.messages import range_msg, record_from_response
 from lfd_critic.page_api import (
     MAX_BODY,
     PageRequestError,
@@ -66,11 +68,11 @@ from lfd_msgs.srv import Critique, GetEpisode, ListEpisodes
 RETRY_PERIOD = 2.0  # s between tries of a port that is taken
 
 
-class Unavailable(RuntimeError):
+class Unavailable(LfdCriticError, RuntimeError):
     """A node of the graph does not answer (503)."""
 
 
-class Busy(RuntimeError):
+class Busy(LfdCriticError, RuntimeError):
     """Too much is under way (429)."""
 
 

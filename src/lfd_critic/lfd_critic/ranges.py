@@ -10,7 +10,7 @@ exactly at its end is not, and adjacent ranges such as [0, 0.8) and [0.8, 1.9) s
 The episode's last state (t = duration) has no decision: a range ending at the duration covers
 the last step, the one at duration - dt.
 
-A critique is refused (CritiqueError, nothing mapped) for: an empty list; a time or label that
+A critique is refused (RangeError, nothing mapped) for: an empty list; a time or label that
 is NaN or infinite; a label outside [0, 1]; start >= end; a range outside [0, duration];
 overlapping ranges with different labels (with the same label they may overlap); a range that
 covers no step (this includes every range of an episode the learner did not drive).
@@ -23,9 +23,10 @@ from collections.abc import Sequence
 from dataclasses import dataclass
 
 from lfd_critic.episode import EpisodeRecord
+from lfd_critic.errors import LfdCriticError
 
 
-class CritiqueError(ValueError):
+class RangeError(LfdCriticError, ValueError):
     """A critique that cannot be applied; the message says why."""
 
 
@@ -47,31 +48,31 @@ def seconds_to_ns(seconds: float) -> int:
 
 
 def check_ranges(ranges: Sequence[CritiqueRange], duration_ns: int) -> None:
-    """Raises CritiqueError unless the ranges are a valid critique of an episode this long."""
+    """Raises RangeError unless the ranges are a valid critique of an episode this long."""
     if not ranges:
-        raise CritiqueError("no ranges to critique")
+        raise RangeError("no ranges to critique")
     for r in ranges:
         if not all(math.isfinite(value) for value in (r.start, r.end, r.g)):
-            raise CritiqueError(f"range {r}: times and label must be finite numbers")
+            raise RangeError(f"range {r}: times and label must be finite numbers")
         if not 0.0 <= r.g <= 1.0:
-            raise CritiqueError(f"range {r}: label g must be in [0, 1] (0 bad, 1 good)")
+            raise RangeError(f"range {r}: label g must be in [0, 1] (0 bad, 1 good)")
         if seconds_to_ns(r.start) >= seconds_to_ns(r.end):
-            raise CritiqueError(f"range {r}: start must be before end")
+            raise RangeError(f"range {r}: start must be before end")
         if seconds_to_ns(r.start) < 0 or seconds_to_ns(r.end) > duration_ns:
-            raise CritiqueError(f"range {r} is outside the episode, which lasts {duration_ns / 1e9:g} s")
+            raise RangeError(f"range {r} is outside the episode, which lasts {duration_ns / 1e9:g} s")
     for i, a in enumerate(ranges):
         for b in ranges[i + 1:]:
             overlap = (seconds_to_ns(a.start) < seconds_to_ns(b.end)
                        and seconds_to_ns(b.start) < seconds_to_ns(a.end))
             if overlap and a.g != b.g:
-                raise CritiqueError(f"ranges {a} and {b} overlap with different labels")
+                raise RangeError(f"ranges {a} and {b} overlap with different labels")
 
 
 def steps_in_ranges(record: EpisodeRecord, ranges: Sequence[CritiqueRange]) -> tuple[list[int], list[float]]:
     """The decision steps the ranges cover (by step index, in order) and the label of each.
 
     Raises:
-        CritiqueError: the critique is invalid (module docstring).
+        RangeError: the critique is invalid (module docstring).
     """
     check_ranges(ranges, record.end_ns - record.start_ns)
     relative = [(step.stamp_ns - record.start_ns, step.index) for step in record.decisions]
@@ -81,10 +82,10 @@ def steps_in_ranges(record: EpisodeRecord, ranges: Sequence[CritiqueRange]) -> t
         covered = [index for t, index in relative if start <= t < end]
         if not covered:
             if not relative:
-                raise CritiqueError(f"episode {record.episode_id} ({record.phase}) has no decisions of "
+                raise RangeError(f"episode {record.episode_id} ({record.phase}) has no decisions of "
                                     "the learner: there is nothing to critique")
             times = ", ".join(f"{t / 1e9:g}" for t, _ in relative[:3])
-            raise CritiqueError(f"range {r} covers no step of the learner (its steps are at {times}, ... s)")
+            raise RangeError(f"range {r} covers no step of the learner (its steps are at {times}, ... s)")
         labels.update(dict.fromkeys(covered, float(r.g)))
     steps = sorted(labels)
     return steps, [labels[i] for i in steps]

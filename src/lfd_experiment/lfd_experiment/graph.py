@@ -19,11 +19,13 @@ from typing import TYPE_CHECKING
 
 from ament_index_python.packages import get_package_prefix
 
+from lfd_experiment.errors import LfdExperimentError
+
 if TYPE_CHECKING:
     from rclpy.node import Node
 
 
-class GraphError(RuntimeError):
+class GraphError(LfdExperimentError, RuntimeError):
     """A node could not be found or started, or ended on its own."""
 
 

@@ -24,11 +24,13 @@ from typing import Any
 import yaml
 from lfd_learner.parameter_file import ParameterFileError, node_parameters
 
+from lfd_experiment.errors import LfdExperimentError
+
 WORLD_SECTIONS = ("/**", "simulator", "oracle")  # the task itself: the same for every method
 RUN_PARAMETERS = ("memory_file", "critique_log", "initial_conditions", "use_sim_time", "output")
 
 
-class ConfigurationError(ValueError):
+class ConfigurationError(LfdExperimentError, ValueError):
     """A method or teacher profile that cannot be used; the message says which and why."""
 
 

@@ -36,6 +36,8 @@ from dataclasses import asdict, dataclass
 
 from lfd_sim.world import Outcome
 
+from lfd_experiment.errors import LfdExperimentError
+
 PAPER = {
     "success": {"critiq": {"initial": 55.00, "final": 71.67, "teacher": 61.67},
                 "test": {"initial": 56.00, "final": 70.00, "teacher": 62.00}},
@@ -205,7 +207,7 @@ def _set_results(initial: list[EpisodeSummary], final: list[EpisodeSummary],
     )
 
 
-class IncompleteRun(ValueError):
+class IncompleteRun(LfdExperimentError, ValueError):
     """The episodes do not contain every part of the protocol."""
 
 

@@ -17,10 +17,12 @@ from collections.abc import Callable, Iterator, Mapping
 from concurrent.futures import ProcessPoolExecutor, as_completed
 from typing import Any
 
+from lfd_experiment.errors import LfdExperimentError
+
 CONNECT_TIMEOUT = 10.0  # s to reach a Dask scheduler before giving up
 
 
-class PoolError(RuntimeError):
+class PoolError(LfdExperimentError, RuntimeError):
     """The pool cannot be used (no cores asked for, a scheduler that cannot be reached)."""
 
 

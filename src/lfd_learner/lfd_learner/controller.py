@@ -12,6 +12,7 @@ from typing import Protocol
 import numpy as np
 
 from lfd_learner.command import STOP, Command, Limits, limit_command
+from lfd_learner.errors import LfdLearnerError
 from lfd_learner.geometry import Pose2D
 from lfd_learner.observations import ObservationTracker
 from lfd_learner.policy import Action
@@ -37,7 +38,7 @@ class Step:
     distances: tuple[float, ...]
 
 
-class NonFiniteObservation(ValueError):
+class NonFiniteObservation(LfdLearnerError, ValueError):
     """The inputs gave an observation, or the policy a command, with NaN or infinite values:
     do not drive on it."""
 

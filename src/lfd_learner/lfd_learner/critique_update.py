@@ -22,11 +22,12 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from lfd_learner.errors import LfdLearnerError
 from lfd_learner.memory import Memory
 from lfd_learner.nearest_neighbour import scaled_distances
 
 
-class CritiqueError(ValueError):
+class CritiqueError(LfdLearnerError, ValueError):
     """A critique that cannot be applied; the memory is left as it was."""
 
 

@@ -17,6 +17,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+from lfd_learner.errors import LfdLearnerError
 from lfd_learner.geometry import Pose2D, to_odom
 
 
@@ -50,7 +51,7 @@ class BallPose:
     y: float
 
 
-class FrameError(ValueError):
+class FrameError(LfdLearnerError, ValueError):
     """The ball pose is in a frame that is neither the odometry's nor the robot's."""
 
 

@@ -28,6 +28,7 @@ from pathlib import Path
 import numpy as np
 
 from lfd_learner.atomic_file import write_atomically
+from lfd_learner.errors import LfdLearnerError
 from lfd_learner.memory import ACTION_NAMES, Memory
 from lfd_learner.observations import OBSERVATION_NAMES
 
@@ -38,7 +39,7 @@ _ARRAYS = {"observations": np.float64, "actions": np.float64, "trajectory": np.i
 _EPOCH = (1980, 1, 1, 0, 0, 0)
 
 
-class MemoryFileError(Exception):
+class MemoryFileError(LfdLearnerError):
     """A memory file that cannot be read: missing, corrupt, foreign or of another version."""
 
 

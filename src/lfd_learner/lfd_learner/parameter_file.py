@@ -9,8 +9,10 @@ from typing import Any
 
 import yaml
 
+from lfd_learner.errors import LfdLearnerError
 
-class ParameterFileError(ValueError):
+
+class ParameterFileError(LfdLearnerError, ValueError):
     """The file is not a ROS 2 parameter file, or lacks a parameter."""
 
 

@@ -31,6 +31,7 @@ from lfd_learner.atomic_file import write_atomically
 from lfd_learner.parameter_file import node_parameters
 
 from lfd_sim.dynamics import BallState, step_ball
+from lfd_sim.errors import LfdSimError
 from lfd_sim.world import InitialCondition, World, WorldConfig
 
 SET_NAMES = ("train", "critiq", "test")
@@ -40,7 +41,7 @@ VELOCITY_RANGE = (-2.5, 0.0)
 _COLUMNS = tuple(field.name for field in fields(InitialCondition))
 
 
-class InitialConditionsError(ValueError):
+class InitialConditionsError(LfdSimError, ValueError):
     """A stored set that cannot be read, or a request for a condition that does not exist."""
 
 

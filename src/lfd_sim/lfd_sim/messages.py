@@ -3,11 +3,11 @@ simulator and the critic."""
 
 from __future__ import annotations
 
-from lfd_learner.messages import to_time
+from lfd_learner.messages import to_ns, to_time
 
 from lfd_msgs.msg import EpisodeEvent
 from lfd_msgs.msg import InitialCondition as InitialConditionMsg
-from lfd_sim.world import InitialCondition, Outcome
+from lfd_sim.world import EpisodeInfo, InitialCondition, Outcome
 
 
 def initial_condition_msg(initial: InitialCondition) -> InitialConditionMsg:
@@ -22,18 +22,22 @@ def initial_condition_from_msg(msg: InitialConditionMsg) -> InitialCondition:
                             msg.robot_y, msg.robot_theta, msg.set, msg.index)
 
 
-def episode_event_msg(episode_id: int, phase: str, initial: InitialCondition, start_ns: int,
-                      end_ns: int | None = None, outcome: Outcome = Outcome.NONE,
-                      steps: int = 0) -> EpisodeEvent:
-    """The START event of an episode (end_ns None), or its END event."""
+def episode_event_msg(info: EpisodeInfo) -> EpisodeEvent:
+    """The START event of a running episode (end_ns None), the END event of one that ended."""
     msg = EpisodeEvent()
-    msg.event = EpisodeEvent.START if end_ns is None else EpisodeEvent.END
-    msg.episode_id = episode_id
-    msg.phase = phase
-    msg.initial_condition = initial_condition_msg(initial)
-    msg.outcome = int(outcome)
-    msg.start_stamp = to_time(start_ns)
-    if end_ns is not None:
-        msg.end_stamp = to_time(end_ns)
-    msg.steps = steps
+    msg.event = EpisodeEvent.START if info.end_ns is None else EpisodeEvent.END
+    msg.episode_id = info.episode_id
+    msg.phase = info.phase
+    msg.initial_condition = initial_condition_msg(info.initial)
+    msg.outcome = int(info.outcome)
+    msg.start_stamp = to_time(info.start_ns)
+    if info.end_ns is not None:
+        msg.end_stamp = to_time(info.end_ns)
+    msg.steps = info.steps
     return msg
+
+
+def episode_info_from_msg(msg: EpisodeEvent) -> EpisodeInfo:
+    end = to_ns(msg.end_stamp) if msg.event == EpisodeEvent.END else None
+    return EpisodeInfo(msg.episode_id, msg.phase, initial_condition_from_msg(msg.initial_condition),
+                       to_ns(msg.start_stamp), end, Outcome(msg.outcome), msg.steps)

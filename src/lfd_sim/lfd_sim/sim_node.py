@@ -21,7 +21,7 @@ refused with the reason.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import replace
 from pathlib import Path
 
 from geometry_msgs.msg import PoseStamped, Twist, TwistStamped
@@ -38,7 +38,15 @@ from lfd_msgs.msg import EpisodeEvent
 from lfd_msgs.srv import Reset
 from lfd_sim import initial_conditions
 from lfd_sim.messages import episode_event_msg, initial_condition_from_msg, initial_condition_msg
-from lfd_sim.world import InitialCondition, InvalidInitialCondition, Outcome, World, WorldConfig, WorldState
+from lfd_sim.world import (
+    EpisodeInfo,
+    InitialCondition,
+    InvalidInitialCondition,
+    Outcome,
+    World,
+    WorldConfig,
+    WorldState,
+)
 
 PHASES = ("train", "critique", "test", "teacher")
 _IDLE_CLOCK_PERIOD = 0.1  # s of wall time
@@ -47,14 +55,6 @@ _WORLD_PARAMETERS = {
     "alpha": 0.99, "ball_speed_max": 2.5, "x_min": 0.0, "x_max": 5.0, "y_min": -5.0, "y_max": 5.0,
     "success_distance": 0.3, "time_limit": 6.0,
 }
-
-
-@dataclass
-class RunningEpisode:
-    episode_id: int
-    phase: str
-    initial: InitialCondition
-    start_ns: int
 
 
 class StateMessages:
@@ -107,7 +107,7 @@ class SimulatorNode(Node):
         base_frame = self.declare_parameter("base_frame", "base_link").value
         self._messages = StateMessages(odom_frame, base_frame)
 
-        self.episode: RunningEpisode | None = None
+        self.episode: EpisodeInfo | None = None
         self._next_episode_id = 1
         # lockstep: the simulated clock. It starts one reset gap after 0, which ROS reads as
         # "no time yet" (a recorder on sim time waits for a time to start).
@@ -219,7 +219,7 @@ class SimulatorNode(Node):
             self._time_ns += self.reset_gap_ns
         start_ns = self.now_ns()
         state = self.world.reset(initial)
-        self.episode = RunningEpisode(self._next_episode_id, request.phase, initial, start_ns)
+        self.episode = EpisodeInfo(self._next_episode_id, request.phase, initial, start_ns)
         self._next_episode_id += 1
         self._command, self._command_ns = STOP, None
         self.episode_publisher.publish(self._event())
@@ -251,11 +251,10 @@ class SimulatorNode(Node):
     def _event(self, outcome: Outcome | None = None) -> EpisodeEvent:
         """The running episode's START event, or (given its outcome) its END event at the state
         last published."""
-        e = self.episode
         if outcome is None:
-            return episode_event_msg(e.episode_id, e.phase, e.initial, e.start_ns)
-        return episode_event_msg(e.episode_id, e.phase, e.initial, e.start_ns, self._stamp_ns, outcome,
-                                 self.world.state.step)
+            return episode_event_msg(self.episode)
+        return episode_event_msg(replace(self.episode, end_ns=self._stamp_ns, outcome=outcome,
+                                         steps=self.world.state.step))
 
     def _publish_state(self, state: WorldState, stamp_ns: int) -> None:
         self._stamp_ns = stamp_ns

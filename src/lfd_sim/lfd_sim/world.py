@@ -26,6 +26,7 @@ from lfd_learner.geometry import Pose2D, quaternion_from_yaw, wrap_angle, yaw_fr
 from lfd_learner.inputs import Inputs
 
 from lfd_sim.dynamics import BallState, RobotState, step_ball, step_robot
+from lfd_sim.errors import LfdSimError
 
 
 class Outcome(IntEnum):
@@ -36,6 +37,20 @@ class Outcome(IntEnum):
     OUT_OF_BOUNDS = 2
     TIMEOUT = 3
     ABORTED = 4
+
+
+@dataclass(frozen=True)
+class EpisodeInfo:
+    """What an episode's START and END events say about it (lfd_msgs/EpisodeEvent): the
+    simulator's running episode, the critic's episodes. end_ns is None while it runs."""
+
+    episode_id: int
+    phase: str
+    initial: InitialCondition
+    start_ns: int
+    end_ns: int | None = None
+    outcome: Outcome = Outcome.NONE
+    steps: int = 0
 
 
 @dataclass(frozen=True)
@@ -130,7 +145,7 @@ def measured_inputs(state: WorldState, stamp_ns: int) -> Inputs:
     return Inputs(stamp_ns, Pose2D(state.robot.x, state.robot.y, yaw), state.ball.x, state.ball.y, stamp_ns)
 
 
-class InvalidInitialCondition(ValueError):
+class InvalidInitialCondition(LfdSimError, ValueError):
     """An initial condition the world cannot start from."""
 
 

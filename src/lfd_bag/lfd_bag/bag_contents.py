@@ -61,10 +61,11 @@ from lfd_learner.messages import (
 )
 
 from lfd_bag.bag_reader import BagReadError, read_messages, read_topics
+from lfd_bag.errors import LfdBagError
 from lfd_msgs.msg import DemonstrationEvent, EpisodeEvent
 
 
-class OfflineError(Exception):
+class OfflineError(LfdBagError):
     """A bag cannot give what was asked of it: the message says which bag and what is missing."""
 
 
