@@ -19,7 +19,7 @@ from lfd_learner.learner_settings import LearnerSettings
 from lfd_learner.memory import Memory
 from lfd_learner.parameter_file import node_parameters
 from lfd_sim.teacher import TeacherPolicy, TeacherRules
-from lfd_sim.world import InitialCondition, Outcome, World, WorldConfig, measured_inputs
+from lfd_sim.world import EpisodeInfo, InitialCondition, Outcome, World, WorldConfig, measured_inputs
 
 
 class HeadlessGraph:
@@ -42,8 +42,9 @@ class HeadlessGraph:
         self.record_phases = settings.record_phases
         self._time_ns = self.reset_gap_ns  # as the simulator's lockstep clock
         self._next_episode_id = 1
+        self._last: EpisodeRecord | None = None
 
-    def run_episode(self, phase: str, initial: InitialCondition) -> EpisodeRecord:
+    def run_episode(self, phase: str, initial: InitialCondition) -> EpisodeInfo:
         episode_id = self._next_episode_id
         self._next_episode_id += 1
         self._time_ns += self.reset_gap_ns
@@ -85,11 +86,17 @@ class HeadlessGraph:
             self.learner.end_episode(episode_id, end_ns)
         if recorder is not None:
             self.learner.use(self.learner.with_demonstration(episode_id, recorder, end_ns))
-        return EpisodeRecord(
+        self._last = EpisodeRecord(
             episode_id=episode_id, phase=phase, initial=initial, outcome=outcome,
             start_ns=start_ns, end_ns=end_ns, steps=state.step,
             stamps_ns=np.array(stamps, dtype=np.int64), robot=np.array(robot), ball=np.array(ball),
             decisions=tuple(decisions))
+        return EpisodeInfo(episode_id, phase, initial, start_ns, end_ns, outcome, state.step)
+
+    def record(self, info: EpisodeInfo) -> EpisodeRecord:
+        if self._last is None or self._last.episode_id != info.episode_id:
+            raise ValueError(f"episode {info.episode_id} is not the one that ran last")
+        return self._last
 
     def critique(self, record: EpisodeRecord, ranges: Sequence[CritiqueRange]) -> int:
         steps, labels = steps_in_ranges(record, ranges)

@@ -13,7 +13,7 @@ import numpy as np
 from lfd_critic.auto_critic import AutoCritic
 from lfd_critic.episode import EpisodeRecord
 from lfd_critic.ranges import CritiqueRange
-from lfd_sim.world import InitialCondition
+from lfd_sim.world import EpisodeInfo, InitialCondition
 
 from lfd_experiment.metrics import EpisodeSummary
 
@@ -21,8 +21,14 @@ from lfd_experiment.metrics import EpisodeSummary
 class Graph(Protocol):
     """What the protocol needs of the learner's world."""
 
-    def run_episode(self, phase: str, initial: InitialCondition) -> EpisodeRecord:
-        """Run one episode to its outcome and return it as recorded."""
+    def run_episode(self, phase: str, initial: InitialCondition) -> EpisodeInfo:
+        """Run one episode to its outcome; what its END event says (the figures need no more)."""
+        ...
+
+    def record(self, info: EpisodeInfo) -> EpisodeRecord:
+        """The episode that ran last, as recorded: its states and the learner's decisions, which
+        the automated critic assesses. Only critique executions are asked for: assembling a
+        record through the graph costs more than running the episode (bench/bench_experiment.py)."""
         ...
 
     def critique(self, record: EpisodeRecord, ranges: Sequence[CritiqueRange]) -> int:
@@ -36,9 +42,9 @@ class ProtocolConfig:
     seed: int = 2007  # order of the critique rounds
 
 
-def summary(record: EpisodeRecord) -> EpisodeSummary:
-    return EpisodeSummary(record.episode_id, record.phase, record.initial.set, record.initial.index,
-                          int(record.outcome), record.duration)
+def summary(info: EpisodeInfo) -> EpisodeSummary:
+    return EpisodeSummary(info.episode_id, info.phase, info.initial.set, info.initial.index,
+                          int(info.outcome), (info.end_ns - info.start_ns) / 1e9)
 
 
 class Progress(Protocol):
@@ -55,27 +61,34 @@ def planned_episodes(sets: dict[str, list[InitialCondition]], config: ProtocolCo
 
 def run_protocol(graph: Graph, sets: dict[str, list[InitialCondition]], critic: AutoCritic,
                  config: ProtocolConfig, progress: Progress | None = None,
-                 on_episode: Callable[[EpisodeRecord], None] | None = None) -> list[EpisodeSummary]:
+                 on_episode: Callable[[EpisodeSummary, EpisodeRecord | None], None] | None = None,
+                 ) -> list[EpisodeSummary]:
     """Run the protocol; the episodes in the order they ran.
 
     A KeyboardInterrupt stops it between episodes; every episode that ran has been passed to
-    on_episode (the caller's record of the run).
+    on_episode (the caller's record of the run), with its record for a critique execution.
     """
     episodes: list[EpisodeSummary] = []
     total = planned_episodes(sets, config)
 
-    def run(phase: str, initial: InitialCondition) -> EpisodeRecord:
-        record = graph.run_episode(phase, initial)
-        episodes.append(summary(record))
+    def ran(info: EpisodeInfo, record: EpisodeRecord | None) -> None:
+        episodes.append(summary(info))
         if on_episode is not None:
-            on_episode(record)
+            on_episode(episodes[-1], record)
         if progress is not None:
-            progress(len(episodes), max(total, len(episodes)), f"{phase} {initial.set}[{initial.index}]")
-        return record
+            initial = info.initial
+            progress(len(episodes), max(total, len(episodes)), f"{info.phase} {initial.set}[{initial.index}]")
 
     def run_set(phase: str, name: str) -> None:
         for initial in sets[name]:
-            run(phase, initial)
+            ran(graph.run_episode(phase, initial), None)
+
+    def execute(initial: InitialCondition) -> EpisodeRecord:
+        """A critique execution, with its record for the automated critic."""
+        info = graph.run_episode("critique", initial)
+        record = graph.record(info)
+        ran(info, record)
+        return record
 
     run_set("train", "train")
     run_set("teacher", "critiq")
@@ -86,14 +99,14 @@ def run_protocol(graph: Graph, sets: dict[str, list[InitialCondition]], critic: 
         if done % config.test_every == 0:
             run_set("test", "test")
         initial = sets["critiq"][i]
-        record = run("critique", initial)
+        record = execute(initial)
         assessment = critic.assess(record)
         repeats = 0
         while not (assessment.satisfied or assessment.give_up) and assessment.ranges \
                 and repeats < critic.config.max_repeats:
             graph.critique(record, assessment.ranges)
             repeats += 1
-            record = run("critique", initial)
+            record = execute(initial)
             assessment = critic.assess(record)
         total += repeats
     run_set("test", "test")

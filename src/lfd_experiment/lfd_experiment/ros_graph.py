@@ -3,8 +3,9 @@ learner, the critic and the recorder as processes (started as `ros2 run` would),
 their services like a person at the command line would drive them.
 
 An episode: /simulator/reset, wait for its END on lfd/episode; after a demonstration, wait
-until the learner's lfd/memory says it holds it; then fetch the episode from the critic
-(/critic/get_episode), which assembled it from the topics. A critique: /critic/critique.
+until the learner's lfd/memory says it holds it. The record of a critique execution is fetched
+from the critic (/critic/get_episode), which assembled it from the topics. A critique:
+/critic/critique.
 """
 
 from __future__ import annotations
@@ -20,7 +21,8 @@ from lfd_critic.messages import range_msg, record_from_response
 from lfd_critic.ranges import CritiqueRange
 from lfd_learner.nodes import EVENT_QOS, STATUS_QOS
 from lfd_learner.parameter_file import node_parameters
-from lfd_sim.world import InitialCondition
+from lfd_sim.messages import episode_info_from_msg
+from lfd_sim.world import EpisodeInfo, InitialCondition
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.signals import SignalHandlerOptions
@@ -129,7 +131,7 @@ class RosGraph:
         for process in self._processes:
             process.check_running()
 
-    def run_episode(self, phase: str, initial: InitialCondition) -> EpisodeRecord:
+    def run_episode(self, phase: str, initial: InitialCondition) -> EpisodeInfo:
         response = self._call(self._reset, Reset.Request(phase=phase, set=initial.set, index=initial.index))
         if not response.success:
             raise GraphError(f"reset refused: {response.message}")
@@ -138,13 +140,17 @@ class RosGraph:
         if phase in self._record_phases:
             self._wait(lambda: self._memory is not None and self._memory.last_trajectory == episode_id,
                        f"the learner to add demonstration {episode_id}")
+        with self._changed:
+            return episode_info_from_msg(self._ended.pop(episode_id))
+
+    def record(self, info: EpisodeInfo) -> EpisodeRecord:
         deadline = time.monotonic() + TIMEOUT
         while True:
-            episode = self._call(self._get_episode, GetEpisode.Request(episode_id=episode_id))
+            episode = self._call(self._get_episode, GetEpisode.Request(episode_id=info.episode_id))
             if episode.success:
                 return record_from_response(episode)
             if time.monotonic() > deadline:
-                raise GraphError(f"the critic did not complete episode {episode_id}: {episode.message}")
+                raise GraphError(f"the critic did not complete episode {info.episode_id}: {episode.message}")
             time.sleep(0.002)
 
     def critique(self, record: EpisodeRecord, ranges: Sequence[CritiqueRange]) -> int:

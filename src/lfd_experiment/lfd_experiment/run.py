@@ -24,7 +24,7 @@ from lfd_experiment.examples import draw_examples
 from lfd_experiment.headless import HeadlessGraph
 from lfd_experiment.methods import Configuration
 from lfd_experiment.metrics import EpisodeSummary, IncompleteRun, Results, percent, summarize
-from lfd_experiment.protocol import Progress, ProtocolConfig, run_protocol, summary
+from lfd_experiment.protocol import Progress, ProtocolConfig, run_protocol
 from lfd_experiment.report import write_report
 from lfd_experiment.run_directory import EpisodeLog, write_parameters
 from lfd_sim import initial_conditions
@@ -97,10 +97,10 @@ def run_once(spec: RunSpec, directory: Path, progress: Progress | None = None) -
     episodes: list[EpisodeSummary] = []
     records: dict[int, EpisodeRecord] = {}  # the critique executions, for the Fig. 6 examples
 
-    def on_episode(record: EpisodeRecord) -> None:
-        episodes.append(summary(record))
-        log.append(episodes[-1])
-        if record.phase == "critique":
+    def on_episode(episode: EpisodeSummary, record: EpisodeRecord | None) -> None:
+        episodes.append(episode)
+        log.append(episode)
+        if record is not None:
             records[record.episode_id] = record
 
     if spec.mode == "ros":
