@@ -54,6 +54,11 @@ simulator:
 
 teacher:
   ros__parameters:
+    # The teacher stands in for a person with a teleop: it sends the command its rules want and
+    # the base keeps it within Table 1 (the simulator does; the robot moves exactly as with
+    # commands limited by the teacher), so a demonstration records what the teacher wanted.
+    # true: the teacher sends commands within the limits itself.
+    limit_commands: false
     # train: demonstrations for the learner; teacher: the teacher's own evaluation.
     drive_phases: [train, teacher]
     # The demonstrator's rules (lfd_sim/teacher.py); chosen by hand, not tuned to the paper.
@@ -72,6 +77,25 @@ learner:
     # Eq. 3: m += min(cap, kappa / D) for the datapoint used at a bad step (section 5.4).
     kappa: 0.1
     cap: 1.0
+    # Options beyond the paper (lfd_learner/policy.py); these values are the paper's learner,
+    # and the study's methods (config/methods.yaml) set others.
+    # actions: delta, section 5.1's 1-step differences of the commands; command, the command the
+    # demonstrator sent (a person's teleop and the teacher node send it before the base limits).
+    actions: delta
+    # The grouped lookup's inputs for each action (observation names of section 5.1), and how
+    # each group chooses: nearest, the paper's 1-NN (neighbours 1); local_linear, a locally
+    # weighted linear fit over that many nearest datapoints under the same scaled distance.
+    omega_inputs: [phi, phi_dot, theta_dot]
+    omega_model: nearest
+    omega_neighbours: 1
+    v_inputs: [d, d_dot, dr_dot]
+    v_model: nearest
+    v_neighbours: 1
+    # How an advice operator in a critique is taken (lfd_learner/learner.py): credit, on the
+    # datapoints whose actions were executed at its steps, as Eq. 3 credits a bad label;
+    # execute, as A-OPI does, executed at the same steps of the next execution and the steps so
+    # executed added as datapoints.
+    operator_update: credit
     drive_phases: [critique, test]
     record_phases: [train]
     # Executions whose traces are kept for critique.
@@ -167,6 +191,15 @@ auto_critic:
     # The caller gives up on an initial condition after this many repeats (section 6.4: the
     # teacher asked for 2.61 on average).
     max_repeats: 5
+    # Advice (beyond the paper; lfd_critic/auto_critic.py): operators the critic may attach to
+    # what it flags, as name:strength (lfd_learner/operators.py); empty, the paper's critique.
+    # It predicts the repeat under each (with the learner's own memory, in the pure world) and
+    # attaches the one that intercepts soonest, over the whole execution (execution) or the
+    # flagged ranges (flagged).
+    operators: []
+    operator_over: execution
+    # Approve an execution it is satisfied with after a critique into the learner's memory.
+    approve: false
 
 # The oracle of the critique study (lfd_sim/oracle.py): an interception controller that knows
 # the ball's true position and velocity, reported only as the headroom above the teacher. No

@@ -25,3 +25,50 @@ joint_lookup:
     actions instead of section 5.1's two groups (README, What critique does here).
   overrides:
     learner: {lookup: joint}
+local_linear:
+  about: >-
+    A learner beyond the paper (lfd_learner/policy.py), with the paper's critique (Eq. 3): the
+    turn rate by a locally weighted linear fit over the 30 nearest datapoints in (phi, phi_dot,
+    theta_dot), the speed by 1-NN over (phi, d) (both of this simulator's teachers set their speed
+    from phi and d; section 5.1's speed group never sees phi), both learning the command the
+    teacher sent rather than its 1-step difference. ../shared/notes/critique-research.md measured
+    the form (behaviour cloning); k 30 and these inputs were chosen on seeds 1-2 of the lab.
+  overrides:
+    learner: {actions: command, omega_model: local_linear, omega_neighbours: 30,
+              v_inputs: [phi, d]}
+advice:
+  about: >-
+    The local_linear learner with advice operators (A-OPI, Argall et al. 2008) credited like
+    Eq. 3: the automated critic attaches to what it flags the operator (lead_more at 1, 2 or 3)
+    under which its prediction of the repeat intercepts soonest, over the whole execution; the
+    learner gives each datapoint whose action was executed there the operator (its action
+    offset by it from then on, operator_update credit); a repeat that then intercepts satisfies
+    the critic. Flags without an operator that works go to Eq. 3.
+  overrides:
+    learner: {actions: command, omega_model: local_linear, omega_neighbours: 30,
+              v_inputs: [phi, d], operator_update: credit}
+    auto_critic: {operators: ["lead_more:1", "lead_more:2", "lead_more:3"], operator_over: execution}
+advice_executed:
+  about: >-
+    Advice operators as A-OPI takes them (Argall et al. 2008): the local_linear learner executes
+    the critic's operator on the repeat over the flagged ranges and adds the steps it executed so
+    as datapoints of their own (origin operator); the critique's labels update by Eq. 3.
+  overrides:
+    learner: {actions: command, omega_model: local_linear, omega_neighbours: 30,
+              v_inputs: [phi, d], operator_update: execute}
+    auto_critic: {operators: ["lead_more:1", "lead_more:2", "lead_more:3"], operator_over: flagged}
+approved:
+  about: >-
+    The local_linear learner with Eq. 3, and every execution the critic is satisfied with after
+    a critique approved into the memory as a trajectory of its own (origin approved).
+  overrides:
+    learner: {actions: command, omega_model: local_linear, omega_neighbours: 30,
+              v_inputs: [phi, d]}
+    auto_critic: {approve: true}
+advice_paper_learner:
+  about: >-
+    The paper's learner (grouped 1-NN on delta actions) with the advice method's critic and
+    credited operators, the operator's offset taken as u_t - u_(t-1) on the deltas along each
+    demonstration: what advice does without the learner options.
+  overrides:
+    auto_critic: {operators: ["lead_more:1", "lead_more:2", "lead_more:3"], operator_over: execution}

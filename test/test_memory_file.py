@@ -10,21 +10,30 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from lfd_learner.memory import Memory, Trajectory
+from lfd_learner.memory import APPROVED, FIELDS, OPERATOR, Memory, Trajectory
 from lfd_learner.memory_file import FORMAT, VERSION, MemoryFileError, load_memory, memory_bytes, save_memory
+
+V1 = ("observations", "actions", "trajectory", "step", "m")
 
 
 def example(lookup: str = "grouped", seed: int = 0) -> Memory:
+    """Two demonstrations, an approved execution and operator datapoints, with m and advice."""
     rng = np.random.default_rng(seed)
-    demonstrations = [(i, Trajectory(rng.normal(size=(k, 6)), rng.normal(size=(k, 2))))
-                      for i, k in ((3, 5), (8, 7))]
-    memory = Memory.from_demonstrations(demonstrations, lookup)
-    return memory.with_m(1.0 + rng.exponential(size=memory.m.shape))
+    memory = Memory.from_demonstrations(
+        [(i, Trajectory(rng.normal(size=(k, 6)), rng.normal(size=(k, 2)), rng.normal(size=(k, 2))))
+         for i, k in ((3, 5), (8, 4))], lookup)
+    memory = memory.with_demonstration(9, Trajectory(rng.normal(size=(2, 6)), rng.normal(size=(2, 2))),
+                                       APPROVED)
+    memory = memory.with_demonstration(10, Trajectory(rng.normal(size=(1, 6)), rng.normal(size=(1, 2))),
+                                       OPERATOR)
+    advice = np.zeros((len(memory), 3))
+    advice[[1, 4], 0] = [2.0, -1.5]
+    return memory.with_update(1.0 + rng.exponential(size=memory.m.shape), advice)
 
 
 def assert_same(a: Memory, b: Memory) -> None:
     assert (a.lookup, a.revision) == (b.lookup, b.revision)
-    for name in ("observations", "actions", "trajectory", "step", "m"):
+    for name in FIELDS:
         left, right = getattr(a, name), getattr(b, name)
         assert left.dtype == right.dtype
         np.testing.assert_array_equal(left, right)
@@ -64,12 +73,34 @@ def test_the_file_is_numpys_npz_with_a_documented_header(tmp_path: Path) -> None
     memory = example()
     save_memory(memory, path)
     with np.load(path, allow_pickle=False) as archive:
-        assert sorted(archive.files) == ["actions", "header", "m", "observations", "step", "trajectory"]
+        assert sorted(archive.files) == ["actions", "advice", "commands", "header", "m", "observations",
+                                         "origin", "step", "trajectory"]
         header = json.loads(str(archive["header"]))
         np.testing.assert_array_equal(archive["m"], memory.m)
+        np.testing.assert_array_equal(archive["origin"], [0] * 9 + [1, 1, 2])
+        np.testing.assert_array_equal(archive["advice"], memory.advice)
     assert header == {"format": FORMAT, "version": VERSION, "lookup": "grouped", "revision": 1,
                       "observation_names": ["phi", "phi_dot", "theta_dot", "d", "d_dot", "dr_dot"],
-                      "action_names": ["delta_omega_cmd", "delta_v_cmd"]}
+                      "action_names": ["delta_omega_cmd", "delta_v_cmd"],
+                      "origins": ["demonstration", "approved", "operator"],
+                      "advice_kinds": ["lead", "turn", "speed"]}
+
+
+def test_a_version_1_file_is_read_as_demonstrations_without_advice(tmp_path: Path) -> None:
+    """Version 1 had no commands, origins or advice: the commands are the deltas replayed from
+    rest, trajectory by trajectory."""
+    rng = np.random.default_rng(3)
+    actions = rng.normal(size=(5, 2))
+    old = Memory.from_demonstrations([(1, Trajectory(rng.normal(size=(3, 6)), actions[:3])),
+                                      (2, Trajectory(rng.normal(size=(2, 6)), actions[3:]))])
+    path = tmp_path / "memory.npz"
+    path.write_bytes(archive(members(old, version=1)))
+    loaded = load_memory(path)
+    np.testing.assert_array_equal(loaded.commands, np.vstack([np.cumsum(actions[:3], axis=0),
+                                                              np.cumsum(actions[3:], axis=0)]))
+    np.testing.assert_array_equal(loaded.origin, np.zeros(5))
+    np.testing.assert_array_equal(loaded.advice, np.zeros((5, 3)))
+    np.testing.assert_array_equal(loaded.m, old.m)
 
 
 def test_saving_replaces_the_old_file_and_creates_missing_directories(tmp_path: Path) -> None:
@@ -163,8 +194,10 @@ def members(memory: Memory, **header_changes: object) -> dict[str, np.ndarray]:
     header = {"format": FORMAT, "version": VERSION, "lookup": memory.lookup,
               "revision": memory.revision,
               "observation_names": ["phi", "phi_dot", "theta_dot", "d", "d_dot", "dr_dot"],
-              "action_names": ["delta_omega_cmd", "delta_v_cmd"], **header_changes}
-    arrays = ("observations", "actions", "trajectory", "step", "m")
+              "action_names": ["delta_omega_cmd", "delta_v_cmd"],
+              "origins": ["demonstration", "approved", "operator"],
+              "advice_kinds": ["lead", "turn", "speed"], **header_changes}
+    arrays = V1 if header["version"] == 1 else FIELDS
     return {"header": np.array(json.dumps(header)), **{name: getattr(memory, name) for name in arrays}}
 
 
@@ -196,8 +229,15 @@ def changed(name: str, value: np.ndarray) -> bytes:
     (archive({"x": np.zeros(3), "y": np.ones(2)}), "not an lfd-memory file"),
     (archive({**members(example()), "extra": np.zeros(1)}), "not an lfd-memory file"),
     (archive(members(example(), format="lfd-dataset")), "not an lfd-memory file"),
-    (archive(members(example(), version=2)), "version 2; this learner reads version 1"),
-    (archive(members(example(), action_names=["v", "omega"])), "actions are not the ones"),
+    (archive(members(example(), version=3)), "version 3 .*; this learner reads versions 1, 2"),
+    (archive({name: a for name, a in members(example()).items() if name != "advice"}),
+     "not an lfd-memory file"),
+    (archive({**members(example(), version=1), "header": members(example())["header"]}),
+     "version 2 with members .*; this learner reads versions 1, 2"),
+    (archive(members(example(), action_names=["v", "omega"])), "actions, origins or operators are not"),
+    (archive(members(example(), advice_kinds=["lead"])), "actions, origins or operators are not"),
+    (changed("origin", np.full(12, 3, np.uint8)), "inconsistent memory: memory origin must be one of"),
+    (changed("advice", np.full((12, 3), np.nan)), "inconsistent memory: .*advice must be finite"),
     (changed("header", np.array("{no json")), "header is not JSON"),
     (changed("header", np.array([1.0, 2.0])), "header is not JSON"),
     (changed("header", np.array("[1, 2]")), "not an lfd-memory file"),

@@ -153,9 +153,11 @@ def test_a_consistent_critique_is_rebuilt(tmp_path: Path) -> None:
      "critique 1, of episode 2: the bag has no lfd/decision of that episode"),
     ({"critiqued": 7}, "critique 1, of episode 7: the episode did not end before it in the bag"),
     ({"critiqued": 2, "revision": 5},
-     "rebuilt revision 1 with 4 scaling factors raised; the learner reported revision 5 with 4"),
+     "rebuilt revision 1 with 4 scaling factors raised and 0 advised; the learner reported "
+     "revision 5 with 4 and 0"),
     ({"critiqued": 2, "updated": 3},
-     "rebuilt revision 1 with 4 scaling factors raised; the learner reported revision 1 with 3"),
+     "rebuilt revision 1 with 4 scaling factors raised and 0 advised; the learner reported "
+     "revision 1 with 3 and 0"),
     ({"critiqued": 2, "status": (10, 3)},
      "the learner's last memory status had 10 datapoints at revision 3; rebuilt: 10 at revision 1"),
 ])

@@ -330,8 +330,9 @@ def critique_session(tmp_path_factory: pytest.TempPathFactory) -> CritiqueSessio
             end_ns = steps[-1].stamp_ns
             learner.add_trace(episode_id, steps, end_ns)
             labels = [0.0 if i < 12 else 1.0 for i in range(30)]
-            memory, changes = learner.critique(episode_id, list(range(30)), labels)
-            learner.use(memory)
+            result = learner.critique(episode_id, list(range(30)), labels)
+            memory, changes = result.memory, result.changes
+            learner.apply(result)
             memories.append(memory)
             log_ns = end_ns + (-1_000_000 if episode_id == 3 else 50_000_000)
             bag.critique(episode_id, list(range(30)), labels, memory.revision, len(changes),

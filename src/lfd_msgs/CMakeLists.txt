@@ -16,11 +16,13 @@ rosidl_generate_interfaces(${PROJECT_NAME}
   "msg/Critique.msg"
   "msg/MemoryStatus.msg"
   "msg/DemonstrationEvent.msg"
+  "msg/Approval.msg"
   "srv/Reset.srv"
   "srv/ApplyCritique.srv"
   "srv/Critique.srv"
   "srv/ListEpisodes.srv"
   "srv/GetEpisode.srv"
+  "srv/Approve.srv"
   DEPENDENCIES builtin_interfaces geometry_msgs nav_msgs std_msgs
 )
 

@@ -14,7 +14,8 @@ of them, with the same conversions (lfd_learner.messages):
                    the demonstrations a person marked, from their STOP marks (which carry the
                    start and end stamps); one with no STOP in the bag was never added
     lfd/decision   the learner's steps (lfd_learner.messages.step_from_decision)
-    lfd/critique   the critiques the critic had applied (lfd_msgs/Critique)
+    lfd/critique   the critiques the critic had applied (lfd_msgs/Critique), with their operators
+    lfd/approval   the executions the learner approved into its memory (lfd_msgs/Approval)
     lfd/memory     the learner's memory status after each change
 
 Order. A bag's log times are when the recorder took each message, and a recorder that falls
@@ -59,6 +60,7 @@ from lfd_learner.messages import (
     step_from_decision,
     to_ns,
 )
+from lfd_learner.operators import Advice
 
 from lfd_bag.bag_reader import BagReadError, read_messages, read_topics
 from lfd_bag.errors import LfdBagError
@@ -77,6 +79,7 @@ TOPICS: dict[str, str] = {
     "lfd/demonstration": "/lfd/demonstration",
     "lfd/decision": "/lfd/decision",
     "lfd/critique": "/lfd/critique",
+    "lfd/approval": "/lfd/approval",
     "lfd/memory": "/lfd/memory",
 }
 """The graph's topics, by the names the nodes use, as a bag of the root namespace holds them."""
@@ -132,6 +135,18 @@ class RecordedCritique:
     memory_revision: int
     datapoints_updated: int
     published_ns: int
+    advice: tuple[Advice | None, ...] = ()  # per step; empty: none
+    datapoints_advised: int = 0
+
+
+@dataclass(frozen=True)
+class RecordedApproval:
+    """An execution the learner approved into its memory."""
+
+    episode_id: int
+    datapoints: int
+    memory_revision: int
+    published_ns: int
 
 
 @dataclass(frozen=True)
@@ -151,7 +166,7 @@ class Recording:
     topics: dict[str, str]  # name -> type, of the whole bag
     inputs: list[tuple[int, Odometry | BallPose]] = field(default_factory=list)  # (log time, input)
     commands: list[RecordedCommand] = field(default_factory=list)
-    events: list[RecordedEpisode | RecordedDemonstration | RecordedCritique] = field(
+    events: list[RecordedEpisode | RecordedDemonstration | RecordedCritique | RecordedApproval] = field(
         default_factory=list)  # as published
     decisions: dict[int, list[Step]] = field(default_factory=dict)  # by episode id
     statuses: list[RecordedStatus] = field(default_factory=list)  # as published
@@ -278,8 +293,14 @@ def _add(recording: Recording, name: str, msg: Any, log_time_ns: int, published_
     elif name == "lfd/decision":
         recording.decisions.setdefault(msg.episode_id, []).append(step_from_decision(msg))
     elif name == "lfd/critique":
+        advice = () if not msg.operator_name else tuple(
+            Advice.of(name, strength) if name else None
+            for name, strength in zip(msg.operator_name, msg.strength, strict=True))
         recording.events.append(RecordedCritique(
             msg.episode_id, tuple(int(step) for step in msg.steps), tuple(float(g) for g in msg.g),
-            msg.memory_revision, msg.datapoints_updated, published_ns))
+            msg.memory_revision, msg.datapoints_updated, published_ns, advice, msg.datapoints_advised))
+    elif name == "lfd/approval":
+        recording.events.append(RecordedApproval(msg.episode_id, msg.datapoints, msg.memory_revision,
+                                                 published_ns))
     elif name == "lfd/memory":
         recording.statuses.append(RecordedStatus(msg.datapoints, msg.revision, published_ns))

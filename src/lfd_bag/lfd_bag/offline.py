@@ -31,12 +31,14 @@ last command stamped at or after it and before the next step, and holds the one 
 has none (demonstration.py).
 
 Rebuild: from the start memory (empty, or the file the learner started from), in the order the
-bags recorded them, each demonstration at its episode's END or its STOP mark and each
-lfd/critique, applied with Learner.critique to the episode's trace rebuilt from its
-lfd/decision messages. Each critique must give the memory revision and the number of raised
-scaling factors the learner reported, and the result the datapoints and revision of the last
-recorded lfd/memory status; otherwise the rebuild fails, saying where it parted from the
-learner.
+bags recorded them, each demonstration at its episode's END or its STOP mark, each lfd/critique
+(with its operators), applied with Learner.critique to the episode's trace rebuilt from its
+lfd/decision messages, each lfd/approval, and, after a critique whose operators the learner
+executes (operator_update execute), the datapoints they synthesised at the END of the next
+episode it drove. Each critique must give the memory revision and the numbers of raised scaling
+factors and advised datapoints the learner reported, each approval its datapoints, and the
+result the datapoints and revision of the last recorded lfd/memory status; otherwise the
+rebuild fails, saying where it parted from the learner.
 
 Evaluation: one step at a time, open loop. At each step the policy pi = NN(o, M) is given the
 observation of the recorded inputs and, as its previous command, the command the recorded
@@ -67,6 +69,7 @@ from lfd_learner.policy import NearestNeighbourPolicy
 
 from lfd_bag.bag_contents import (
     OfflineError,
+    RecordedApproval,
     RecordedCommand,
     RecordedCritique,
     RecordedDemonstration,
@@ -324,16 +327,20 @@ def rebuild_memory(bags: Sequence[Path], settings: LearnerSettings, *, start: Me
         ended: dict[int, Segment] = {}
         in_bag = 0
         for event in bag.recording.events:
-            if not isinstance(event, RecordedCritique):
+            if isinstance(event, RecordedCritique):
+                in_bag += 1
+                _apply_critique(learner, event, in_bag, ended, bag.recording)
+            elif isinstance(event, RecordedApproval):
+                _apply_approval(learner, event, ended, bag.recording)
+            else:
                 segment = next(segments)
                 if isinstance(event, RecordedEpisode):
                     ended[event.episode_id] = segment
+                    if learner.pending and event.phase in settings.drive_phases:
+                        _synthesise(learner, event, segment, bag.recording)
                 if added := add_demonstration(learner, settings, segment, bag.recording.commands,
                                               warn):
                     demonstrations.append(added)
-            else:
-                in_bag += 1
-                _apply_critique(learner, event, in_bag, ended, bag.recording)
         critiques += in_bag
         if bag.recording.statuses:
             last_status = (path, bag.recording.statuses[-1])
@@ -350,29 +357,66 @@ def rebuild_memory(bags: Sequence[Path], settings: LearnerSettings, *, start: Me
     return Built(memory, demonstrations, critiques)
 
 
-def _apply_critique(learner: Learner, critique: RecordedCritique, number: int,
-                    ended: dict[int, Segment], recording: Recording) -> None:
-    where = f"{recording.path}: critique {number}, of episode {critique.episode_id}"
-    segment = ended.get(critique.episode_id)
+def _trace(learner: Learner, episode_id: int, where: str, ended: dict[int, Segment],
+           recording: Recording) -> None:
+    """Give the learner the trace of an episode it drove, from the bag's decisions."""
+    segment = ended.get(episode_id)
     if segment is None:
         raise OfflineError(f"{where}: the episode did not end before it in the bag")
-    steps = [step for step in recording.decisions.get(critique.episode_id, [])
+    steps = [step for step in recording.decisions.get(episode_id, [])
              if segment.start_ns <= step.stamp_ns <= segment.end_ns]
     if not steps:
         raise OfflineError(f"{where}: the bag has no lfd/decision of that episode (was "
                            "lfd/decision recorded, and did the learner drive it?)")
-    learner.add_trace(critique.episode_id, steps, segment.end_ns)
+    learner.add_trace(episode_id, steps, segment.end_ns)
+
+
+_START_FROM = "(did the learner start from a memory file? pass it as --start-from)"
+
+
+def _apply_critique(learner: Learner, critique: RecordedCritique, number: int,
+                    ended: dict[int, Segment], recording: Recording) -> None:
+    where = f"{recording.path}: critique {number}, of episode {critique.episode_id}"
+    _trace(learner, critique.episode_id, where, ended, recording)
     try:
-        memory, changes = learner.critique(critique.episode_id, critique.steps, critique.g)
+        result = learner.critique(critique.episode_id, critique.steps, critique.g, critique.advice or None)
     except CritiqueError as error:
         raise OfflineError(f"{where}: {error}") from None
-    if (memory.revision, len(changes)) != (critique.memory_revision, critique.datapoints_updated):
+    rebuilt = (result.memory.revision, len(result.changes), len(result.advice_changes))
+    if rebuilt != (critique.memory_revision, critique.datapoints_updated, critique.datapoints_advised):
         raise OfflineError(
-            f"{where}: rebuilt revision {memory.revision} with {len(changes)} scaling factors "
-            f"raised; the learner reported revision {critique.memory_revision} with "
-            f"{critique.datapoints_updated} (did the learner start from a memory file? pass it "
-            "as --start-from)")
+            f"{where}: rebuilt revision {rebuilt[0]} with {rebuilt[1]} scaling factors raised "
+            f"and {rebuilt[2]} advised; the learner reported revision {critique.memory_revision} "
+            f"with {critique.datapoints_updated} and {critique.datapoints_advised} {_START_FROM}")
+    learner.apply(result)
+
+
+def _apply_approval(learner: Learner, approval: RecordedApproval, ended: dict[int, Segment],
+                    recording: Recording) -> None:
+    where = f"{recording.path}: approval of episode {approval.episode_id}"
+    _trace(learner, approval.episode_id, where, ended, recording)
+    try:
+        memory = learner.approve(approval.episode_id)
+    except CritiqueError as error:
+        raise OfflineError(f"{where}: {error}") from None
+    added = len(memory) - len(learner.memory)
+    if (added, memory.revision) != (approval.datapoints, approval.memory_revision):
+        raise OfflineError(f"{where}: rebuilt {added} datapoints at revision {memory.revision}; the "
+                           f"learner reported {approval.datapoints} at {approval.memory_revision} "
+                           f"{_START_FROM}")
     learner.use(memory)
+
+
+def _synthesise(learner: Learner, episode: RecordedEpisode, segment: Segment,
+                recording: Recording) -> None:
+    """The datapoints the operators a critique left pending synthesised in the episode the
+    learner drove next (operator_update execute)."""
+    learner.begin_episode(episode.episode_id)
+    _trace(learner, episode.episode_id, f"{recording.path}: operators executed in episode "
+           f"{episode.episode_id}", {episode.episode_id: segment}, recording)
+    synthesised = learner.end_episode(episode.episode_id, segment.end_ns)
+    if synthesised is not None:
+        learner.use(synthesised)
 
 
 # Evaluation -------------------------------------------------------------------------------

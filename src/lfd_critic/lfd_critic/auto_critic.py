@@ -28,6 +28,14 @@ Rules (each reports the motion step it starts at, its onset):
             when that point comes before chunk_steps, the first chunk_steps (past the point, all
             of a shorter episode)
 
+Advice (beyond the paper; operators configured): for a verdict with flagged ranges the critic
+predicts the repeat under each of its operators (the Prediction it is given runs the learner's
+own memory and policy in the pure World: it knows the world's exact dynamics, the ball's motion
+and the learner, which a person watching does not) and attaches the one under which the repeat
+intercepts soonest, over the whole execution or over the flagged ranges; with none that
+intercepts, the ranges go without an operator (Eq. 3). A repeat that followed advice and
+intercepts satisfies it: the advice was taken.
+
 Verdict:
     satisfied  the robot intercepted the ball and no rule found anything (success and efficient)
     give up    the episode failed and, from the earliest onset (where it went wrong), the ball
@@ -44,10 +52,12 @@ Verdict:
 from __future__ import annotations
 
 import math
-from collections.abc import Mapping
-from dataclasses import dataclass, fields
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass, fields, replace
+from typing import Protocol
 
 import numpy as np
+from lfd_learner.operators import Advice
 from lfd_sim.dynamics import BallState, step_ball
 from lfd_sim.initial_conditions import reach
 from lfd_sim.world import Outcome, WorldConfig
@@ -72,14 +82,32 @@ class AutoCriticConfig:
     bounds_horizon: float = 0.75  # s to the bounds at the current speed
     bounds_steps: int = 3
     max_repeats: int = 5  # for the caller; section 6.4: 2.61 repeats per critiqued execution
+    # Advice (beyond the paper): the operators the critic may attach, as "name:strength"; none:
+    # the paper's critique. It attaches the one under which its prediction of the repeat
+    # intercepts soonest, over the whole execution (operator_over "execution") or the flagged
+    # ranges ("flagged"); a repeat that followed advice and intercepts satisfies it.
+    operators: tuple[str, ...] = ()
+    operator_over: str = "execution"
+    # Approve (origin approved) an execution it is satisfied with that followed a critique.
+    approve: bool = False
 
     def __post_init__(self) -> None:
         for f in fields(self):
             value = getattr(self, f.name)
+            if not isinstance(value, (int, float)) or isinstance(value, bool):
+                continue
             in_range = value >= 0 if f.name == "lead_steps" else value > 0
             if not (math.isfinite(value) and in_range):
                 raise ValueError(f"auto critic parameter {f.name} must be finite and "
                                  f"{'>= 0' if f.name == 'lead_steps' else '> 0'}, got {value!r}")
+        if self.operator_over not in ("execution", "flagged"):
+            raise ValueError(f"auto critic parameter operator_over must be execution or flagged, "
+                             f"got {self.operator_over!r}")
+        object.__setattr__(self, "operators", tuple(self.operators))
+        self.advice()  # refuses unknown operators and strengths out of range
+
+    def advice(self) -> tuple[Advice, ...]:
+        return tuple(Advice.parse(text) for text in self.operators)
 
     @classmethod
     def from_parameters(cls, parameters: Mapping[str, object]) -> AutoCriticConfig:
@@ -274,10 +302,19 @@ def find_failure(record: EpisodeRecord, config: AutoCriticConfig, world: WorldCo
 
 # The critic -------------------------------------------------------------------------------
 
+class Prediction(Protocol):
+    """What the repeat of a critiqued execution would do after this critique: its outcome and
+    duration (s). The critic's stand-in for watching the repeat (lfd_experiment/prediction.py)."""
+
+    def __call__(self, record: EpisodeRecord, ranges: Sequence[CritiqueRange]) -> tuple[Outcome, float]: ...
+
+
 class AutoCritic:
-    def __init__(self, config: AutoCriticConfig, world: WorldConfig) -> None:
+    def __init__(self, config: AutoCriticConfig, world: WorldConfig,
+                 predict: Prediction | None = None) -> None:
         self.config = config
         self.world = world
+        self.predict = predict
 
     def findings(self, record: EpisodeRecord) -> list[Finding]:
         """What every rule finds, by onset; the failure rule only when nothing else is found."""
@@ -292,7 +329,36 @@ class AutoCritic:
             findings += [failure] if failure is not None else []
         return sorted(findings, key=lambda f: f.first)
 
-    def assess(self, record: EpisodeRecord) -> Assessment:
+    def assess(self, record: EpisodeRecord, advised: bool = False) -> Assessment:
+        """The verdict on an execution; advised: it is the repeat after a critique with advice."""
+        if advised and record.outcome is Outcome.SUCCESS:
+            return Assessment(True, False, (), f"the advice was taken: intercepted in "
+                                               f"{record.duration:.2f} s")
+        assessment = self._judge(record)
+        if assessment.satisfied or assessment.give_up or not self.config.operators:
+            return assessment
+        return self._advise(record, assessment)
+
+    def _advise(self, record: EpisodeRecord, assessment: Assessment) -> Assessment:
+        """The assessment with the operator under which the predicted repeat intercepts soonest;
+        as it was when none does."""
+        if self.predict is None:
+            raise ValueError("the automated critic needs a prediction of the repeat to choose operators")
+        best: tuple[float, tuple[CritiqueRange, ...], Advice] | None = None
+        for advice in self.config.advice():
+            if self.config.operator_over == "execution":
+                ranges: tuple[CritiqueRange, ...] = (CritiqueRange(0.0, record.duration, 0.0, advice),)
+            else:
+                ranges = tuple(replace(r, advice=advice) for r in assessment.ranges)
+            outcome, duration = self.predict(record, ranges)
+            if outcome is Outcome.SUCCESS and (best is None or duration < best[0]):
+                best = (duration, ranges, advice)
+        if best is None:
+            return assessment
+        return replace(assessment, ranges=best[1], reason=f"{assessment.reason}; {best[2]} predicted "
+                       f"to intercept in {best[0]:.2f} s")
+
+    def _judge(self, record: EpisodeRecord) -> Assessment:
         if record.outcome in (Outcome.NONE, Outcome.ABORTED):
             return Assessment(False, True, (), f"the episode was {record.outcome.name.lower()}: "
                                                 "nothing to judge")

@@ -2,8 +2,10 @@
 
     teach episodes [-n N]                       the most recent episodes
     teach draw ID [-o FILE.png]                 draw an episode (time ticks to read ranges off)
-    teach critique ID --bad 0.8:1.9 --good 0:0.8 [--label START:END:G] [--source human]
+    teach critique ID --bad 0.8:1.9 --good 0:0.8 [--label START:END:G] [--operator lead_more:2]
+                                                (--operator: an advice operator on every bad range)
     teach auto ID                               the automated critic's assessment, sent as a critique
+    teach approve ID                            an execution into the learner's memory
     teach demo start|stop                       mark a demonstration (any teleop on cmd_vel drives)
 
 Times are seconds from the episode's start, ranges half-open [START, END) (lfd_critic/ranges.py).
@@ -19,12 +21,14 @@ import argparse
 import math
 import sys
 from collections.abc import Sequence
+from dataclasses import replace
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 import rclpy
 from lfd_learner.messages import to_ns
+from lfd_learner.operators import OPERATORS, Advice, OperatorError
 from lfd_learner.parameter_file import ParameterFileError, node_parameters
 from lfd_sim.world import Outcome, WorldConfig
 from rclpy.executors import SingleThreadedExecutor
@@ -36,7 +40,7 @@ from lfd_critic.errors import LfdCriticError
 from lfd_critic.messages import range_msg, record_from_response
 from lfd_critic.ranges import CritiqueRange
 from lfd_msgs.msg import EpisodeEvent
-from lfd_msgs.srv import Critique, GetEpisode, ListEpisodes
+from lfd_msgs.srv import Approve, Critique, GetEpisode, ListEpisodes
 
 ANSWER_TIMEOUT = 30.0  # s for an answer: a critique waits for the learner (the critic's learner_timeout)
 
@@ -114,9 +118,7 @@ def send_critique(critic: CriticClient, episode_id: int, ranges: Sequence[Critiq
     response = critic.call(Critique, "critique", request)
     if not response.success:
         raise TeachError(f"critique refused: {response.message}")
-    return (f"applied to episode {episode_id}: {response.steps_bad} steps bad, {response.steps_good} "
-            f"good; {response.datapoints_updated} scaling factors raised; memory revision "
-            f"{response.memory_revision}")
+    return f"applied to {response.message}"
 
 
 # Commands ---------------------------------------------------------------------------------
@@ -156,7 +158,27 @@ def critique(critic: CriticClient, args: argparse.Namespace) -> None:
     ranges = [*args.bad, *args.good, *args.label]
     if not ranges:
         raise TeachError("give at least one range: --bad START:END, --good START:END or --label START:END:G")
+    if args.operator is not None:
+        bad = [r for r in ranges if r.g < 1.0]
+        if not bad:
+            raise TeachError("--operator corrects bad ranges: give at least one --bad range")
+        ranges = [replace(r, advice=args.operator) if r.g < 1.0 else r for r in ranges]
     print(send_critique(critic, args.episode_id, ranges, args.source))
+
+
+def approve(critic: CriticClient, args: argparse.Namespace) -> None:
+    response = critic.call(Approve, "approve", Approve.Request(episode_id=args.episode_id,
+                                                               source=args.source), node="learner")
+    if not response.success:
+        raise TeachError(f"approval refused: {response.message}")
+    print(f"{response.message}; memory revision {response.memory_revision}")
+
+
+def operator(text: str) -> Advice:
+    try:
+        return Advice.parse(text)
+    except OperatorError as error:
+        raise argparse.ArgumentTypeError(str(error)) from None
 
 
 def auto(critic: CriticClient, args: argparse.Namespace) -> None:
@@ -217,8 +239,17 @@ def parser() -> argparse.ArgumentParser:
                          help="a range to flag good (g = 1); repeatable")
     command.add_argument("--label", action="append", default=[], metavar="START:END:G", type=parse_range,
                          help="a range with a graded label G in [0, 1]; repeatable")
+    command.add_argument("--operator", type=operator, metavar="NAME:STRENGTH",
+                         help="an advice operator on the bad ranges, e.g. lead_more:2 (operators: "
+                              + ", ".join(f"{op.name} (0, {op.max_strength:g}]" for op in OPERATORS.values())
+                              + ")")
     command.add_argument("--source", default="human", help="who critiques (default human)")
     command.set_defaults(run=critique)
+
+    command = commands.add_parser("approve", help="add an execution the learner drove to its memory")
+    command.add_argument("episode_id", type=int)
+    command.add_argument("--source", default="human", help="who approves (default human)")
+    command.set_defaults(run=approve)
 
     command = commands.add_parser("auto", help="let the automated critic critique an episode")
     command.add_argument("episode_id", type=int)

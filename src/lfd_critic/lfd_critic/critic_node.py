@@ -44,6 +44,7 @@ from lfd_learner.messages import (
     to_time,
 )
 from lfd_learner.nodes import EVENT_QOS, spin
+from lfd_learner.operators import Advice
 from lfd_learner.serialized import ball_from_data, decision_from_data, odometry_from_data
 from lfd_sim.messages import episode_event_msg, episode_info_from_msg
 from nav_msgs.msg import Odometry
@@ -57,9 +58,10 @@ from lfd_critic.episode import DECISION_PHASES, EpisodeError, EpisodeStore
 from lfd_critic.errors import LfdCriticError
 from lfd_critic.messages import (
     fill_get_episode,
+    operator_fields,
     range_from_msg,
 )
-from lfd_critic.ranges import RangeError, steps_in_ranges
+from lfd_critic.ranges import RangeError, critiqued_steps
 from lfd_msgs.msg import Critique as CritiqueMsg
 from lfd_msgs.msg import Decision, EpisodeEvent
 from lfd_msgs.srv import ApplyCritique, Critique, GetEpisode, ListEpisodes
@@ -185,10 +187,11 @@ class CriticNode(Node):
 
     def _on_critique(self, request: Critique.Request, response: Critique.Response) -> Critique.Response:
         episode_id = request.episode_id
-        ranges = [range_from_msg(r) for r in request.ranges]
         try:
-            steps, labels = steps_in_ranges(self.store.record(episode_id), ranges)
-            answer = self.learner.call(ApplyCritique.Request(episode_id=episode_id, steps=steps, g=labels),
+            ranges = [range_from_msg(r) for r in request.ranges]
+            steps, labels, advice = critiqued_steps(self.store.record(episode_id), ranges)
+            answer = self.learner.call(ApplyCritique.Request(episode_id=episode_id, steps=steps, g=labels,
+                                                             **operator_fields(advice)),
                                        self.learner_timeout)
             if not answer.success:
                 raise LearnerCallError(f"the learner refused the critique: {answer.message}")
@@ -203,9 +206,11 @@ class CriticNode(Node):
         response.datapoints_updated = len(answer.datapoint)
         response.memory_revision = answer.memory_revision
         response.success = True
+        advised = len(answer.advised)
         response.message = (f"episode {episode_id}: {response.steps_bad} steps bad, {response.steps_good} "
-                            f"good; {response.datapoints_updated} scaling factors raised; memory "
-                            f"revision {answer.memory_revision}")
+                            f"good; {response.datapoints_updated} scaling factors raised"
+                            + (f", {advised} datapoints advised" if advised else "")
+                            + f"; memory revision {answer.memory_revision}")
         entry = CritiqueEntry(datetime.now(UTC).isoformat(timespec="microseconds"), episode_id,
                               request.source, tuple(ranges), tuple(steps), tuple(labels),
                               answer.memory_revision, response.datapoints_updated)
@@ -214,12 +219,13 @@ class CriticNode(Node):
         except OSError as error:
             response.message += f"; NOT LOGGED: cannot write {self.log.path}: {error}"
             self.get_logger().error(f"applied critique of episode {episode_id} not logged: {error}")
-        self.critique_publisher.publish(self._critique_msg(request, entry))
+        self.critique_publisher.publish(self._critique_msg(request, entry, advice, advised))
         self.get_logger().info(f"{request.source or 'someone'} critiqued {response.message}")
         return response
 
-    def _critique_msg(self, request: Critique.Request, entry: CritiqueEntry) -> CritiqueMsg:
-        msg = CritiqueMsg()
+    def _critique_msg(self, request: Critique.Request, entry: CritiqueEntry,
+                      advice: list[Advice | None], advised: int) -> CritiqueMsg:
+        msg = CritiqueMsg(**operator_fields(advice), datapoints_advised=advised)
         msg.header.stamp = to_time(self.get_clock().now().nanoseconds)
         msg.episode_id = entry.episode_id
         msg.source = entry.source

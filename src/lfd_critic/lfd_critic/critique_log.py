@@ -4,7 +4,8 @@ JSON Lines (UTF-8), one critique per line, keys:
     time                wall-clock time it was applied, ISO 8601 with the UTC offset
     episode_id          the critiqued episode
     source              who critiqued ("human", "auto", ...)
-    ranges              [{"start": s, "end": s, "g": label}, ...] as requested
+    ranges              [{"start": s, "end": s, "g": label}, ...] as requested, with
+                        "operator": "lead_more:2" on a range that carried one
     steps, labels       the decision steps the ranges covered and the label of each
     memory_revision     the learner's memory revision after the update
     datapoints_updated  (datapoint, group) pairs whose scaling factor m was raised
@@ -21,6 +22,8 @@ import json
 import os
 from dataclasses import dataclass
 from pathlib import Path
+
+from lfd_learner.operators import Advice
 
 from lfd_critic.errors import LfdCriticError
 from lfd_critic.ranges import CritiqueRange
@@ -46,7 +49,8 @@ class CritiqueEntry:
             "time": self.time,
             "episode_id": self.episode_id,
             "source": self.source,
-            "ranges": [{"start": r.start, "end": r.end, "g": r.g} for r in self.ranges],
+            "ranges": [{"start": r.start, "end": r.end, "g": r.g,
+                        **({} if r.advice is None else {"operator": str(r.advice)})} for r in self.ranges],
             "steps": list(self.steps),
             "labels": list(self.labels),
             "memory_revision": self.memory_revision,
@@ -62,7 +66,8 @@ class CritiqueEntry:
             time=str(document["time"]),
             episode_id=int(document["episode_id"]),
             source=str(document["source"]),
-            ranges=tuple(CritiqueRange(float(r["start"]), float(r["end"]), float(r["g"]))
+            ranges=tuple(CritiqueRange(float(r["start"]), float(r["end"]), float(r["g"]),
+                                       Advice.parse(r["operator"]) if "operator" in r else None)
                          for r in document["ranges"]),
             steps=tuple(int(step) for step in document["steps"]),
             labels=tuple(float(g) for g in document["labels"]),

@@ -3,27 +3,47 @@ with them and the command-line tools read them back."""
 
 from __future__ import annotations
 
+from collections.abc import Sequence
+
 import numpy as np
 from geometry_msgs.msg import PoseStamped
 from lfd_learner.geometry import quaternion_from_yaw, yaw_from_quaternion
 from lfd_learner.messages import decision_msg, step_from_decision, to_ns, to_time
+from lfd_learner.operators import Advice, OperatorError
 from lfd_sim.messages import episode_event_msg, episode_info_from_msg
 from lfd_sim.world import EpisodeInfo
 from nav_msgs.msg import Path
 
 from lfd_critic.episode import EpisodeRecord
-from lfd_critic.ranges import CritiqueRange
+from lfd_critic.ranges import CritiqueRange, RangeError
 from lfd_msgs.msg import CritiqueRange as CritiqueRangeMsg
 from lfd_msgs.srv import GetEpisode
 
 
 def range_from_msg(msg: CritiqueRangeMsg) -> CritiqueRange:
-    return CritiqueRange(msg.start, msg.end, msg.g)
+    """Raises RangeError for an unknown operator or a strength out of its range."""
+    try:
+        advice = Advice.of(msg.operator_name, msg.strength) if msg.operator_name else None
+    except OperatorError as error:
+        raise RangeError(f"range [{msg.start:g}, {msg.end:g}): {error}") from None
+    return CritiqueRange(msg.start, msg.end, msg.g, advice)
 
 
 def range_msg(critique_range: CritiqueRange) -> CritiqueRangeMsg:
+    advice = critique_range.advice
     return CritiqueRangeMsg(start=float(critique_range.start), end=float(critique_range.end),
-                            g=float(critique_range.g))
+                            g=float(critique_range.g),
+                            operator_name="" if advice is None else advice.operator.name,
+                            strength=0.0 if advice is None else advice.strength)
+
+
+def operator_fields(advice: Sequence[Advice | None]) -> dict[str, list]:
+    """The per-step operator_name and strength of ApplyCritique and Critique (both empty when no
+    step has an operator)."""
+    if all(a is None for a in advice):
+        return {"operator_name": [], "strength": []}
+    return {"operator_name": ["" if a is None else a.operator.name for a in advice],
+            "strength": [0.0 if a is None else a.strength for a in advice]}
 
 
 def _path(stamps: np.ndarray, xs: np.ndarray, ys: np.ndarray, yaws: np.ndarray | None, frame_id: str) -> Path:

@@ -22,6 +22,8 @@ import math
 from collections.abc import Sequence
 from dataclasses import dataclass
 
+from lfd_learner.operators import Advice
+
 from lfd_critic.episode import EpisodeRecord
 from lfd_critic.errors import LfdCriticError
 
@@ -38,9 +40,11 @@ class CritiqueRange:
     start: float
     end: float
     g: float
+    advice: Advice | None = None  # an advice operator on a bad range (lfd_learner/operators.py)
 
     def __str__(self) -> str:
-        return f"[{self.start:g}, {self.end:g}) g={self.g:g}"
+        text = f"[{self.start:g}, {self.end:g}) g={self.g:g}"
+        return text if self.advice is None else f"{text} {self.advice}"
 
 
 def seconds_to_ns(seconds: float) -> int:
@@ -56,6 +60,8 @@ def check_ranges(ranges: Sequence[CritiqueRange], duration_ns: int) -> None:
             raise RangeError(f"range {r}: times and label must be finite numbers")
         if not 0.0 <= r.g <= 1.0:
             raise RangeError(f"range {r}: label g must be in [0, 1] (0 bad, 1 good)")
+        if r.advice is not None and r.g == 1.0:
+            raise RangeError(f"range {r}: an operator corrects a bad range, not a good one")
         if seconds_to_ns(r.start) >= seconds_to_ns(r.end):
             raise RangeError(f"range {r}: start must be before end")
         if seconds_to_ns(r.start) < 0 or seconds_to_ns(r.end) > duration_ns:
@@ -64,8 +70,8 @@ def check_ranges(ranges: Sequence[CritiqueRange], duration_ns: int) -> None:
         for b in ranges[i + 1:]:
             overlap = (seconds_to_ns(a.start) < seconds_to_ns(b.end)
                        and seconds_to_ns(b.start) < seconds_to_ns(a.end))
-            if overlap and a.g != b.g:
-                raise RangeError(f"ranges {a} and {b} overlap with different labels")
+            if overlap and (a.g != b.g or a.advice != b.advice):
+                raise RangeError(f"ranges {a} and {b} overlap with different labels or operators")
 
 
 def steps_in_ranges(record: EpisodeRecord, ranges: Sequence[CritiqueRange]) -> tuple[list[int], list[float]]:
@@ -74,9 +80,20 @@ def steps_in_ranges(record: EpisodeRecord, ranges: Sequence[CritiqueRange]) -> t
     Raises:
         RangeError: the critique is invalid (module docstring).
     """
+    steps, labels, _ = critiqued_steps(record, ranges)
+    return steps, labels
+
+
+def critiqued_steps(record: EpisodeRecord, ranges: Sequence[CritiqueRange],
+                    ) -> tuple[list[int], list[float], list[Advice | None]]:
+    """steps_in_ranges, with the operator of each step (None: none).
+
+    Raises:
+        RangeError: the critique is invalid (module docstring).
+    """
     check_ranges(ranges, record.end_ns - record.start_ns)
     relative = [(step.stamp_ns - record.start_ns, step.index) for step in record.decisions]
-    labels: dict[int, float] = {}
+    labels: dict[int, tuple[float, Advice | None]] = {}
     for r in ranges:
         start, end = seconds_to_ns(r.start), seconds_to_ns(r.end)
         covered = [index for t, index in relative if start <= t < end]
@@ -86,6 +103,6 @@ def steps_in_ranges(record: EpisodeRecord, ranges: Sequence[CritiqueRange]) -> t
                                     "the learner: there is nothing to critique")
             times = ", ".join(f"{t / 1e9:g}" for t, _ in relative[:3])
             raise RangeError(f"range {r} covers no step of the learner (its steps are at {times}, ... s)")
-        labels.update(dict.fromkeys(covered, float(r.g)))
+        labels.update(dict.fromkeys(covered, (float(r.g), r.advice)))
     steps = sorted(labels)
-    return steps, [labels[i] for i in steps]
+    return steps, [labels[i][0] for i in steps], [labels[i][1] for i in steps]

@@ -11,7 +11,7 @@ from pathlib import Path
 
 import numpy as np
 from lfd_critic.episode import EpisodeRecord
-from lfd_critic.ranges import CritiqueRange, steps_in_ranges
+from lfd_critic.ranges import CritiqueRange, critiqued_steps
 from lfd_learner.command import STOP
 from lfd_learner.controller import Controller, Step
 from lfd_learner.learner import Learner
@@ -25,7 +25,7 @@ from lfd_sim.world import EpisodeInfo, InitialCondition, Outcome, World, WorldCo
 class HeadlessGraph:
     """Simulator, teacher and learner as plain objects, with the simulator's clock."""
 
-    def __init__(self, parameters: Path) -> None:
+    def __init__(self, parameters: Path, memory: Memory | None = None) -> None:
         simulator = node_parameters(parameters, "simulator")
         teacher = node_parameters(parameters, "teacher")
         self.config = WorldConfig.from_parameters(simulator)
@@ -36,8 +36,9 @@ class HeadlessGraph:
         rules = TeacherRules.from_parameters(teacher)
         self.teacher = Controller(TeacherPolicy(rules, limits, dt), limits, dt)
         self.teacher_phases = list(teacher["drive_phases"])
+        self.teacher_limits = bool(teacher["limit_commands"])  # else it sends what it wants
         settings = LearnerSettings.from_parameters(node_parameters(parameters, "learner"))
-        self.learner = Learner(Memory.empty(settings.lookup), settings)
+        self.learner = Learner(Memory.empty(settings.lookup) if memory is None else memory, settings)
         self.learner_phases = settings.drive_phases
         self.record_phases = settings.record_phases
         self._time_ns = self.reset_gap_ns  # as the simulator's lockstep clock
@@ -67,23 +68,25 @@ class HeadlessGraph:
             ball.append((inputs.ball_x, inputs.ball_y))
             if outcome is not Outcome.NONE:
                 break
-            command = STOP
+            command = sent = STOP
             if teacher_drives:
-                command = self.teacher.step(inputs.stamp_ns, inputs.robot, inputs.ball_x,
-                                            inputs.ball_y).command
+                taken = self.teacher.step(inputs.stamp_ns, inputs.robot, inputs.ball_x, inputs.ball_y)
+                command, sent = taken.command, taken.command if self.teacher_limits else taken.wanted
             elif learner_drives and self.learner.controller.policy is not None:
                 step: Step = self.learner.step(episode_id, inputs)
                 decisions.append(step)
-                command = step.command
+                command = sent = step.command
             if recorder is not None:
                 observation = self.learner.controller.observe(inputs.robot, inputs.ball_x, inputs.ball_y)
                 recorder.add_observation(inputs.stamp_ns, observation)
-                recorder.add_command(inputs.stamp_ns, command)
+                recorder.add_command(inputs.stamp_ns, sent)
             state, outcome = self.world.step(command)
             self._time_ns += self.dt_ns
         end_ns = self._time_ns
         if learner_drives:
-            self.learner.end_episode(episode_id, end_ns)
+            synthesised = self.learner.end_episode(episode_id, end_ns)
+            if synthesised is not None:
+                self.learner.use(synthesised)
         if recorder is not None:
             self.learner.use(self.learner.with_demonstration(episode_id, recorder, end_ns))
         self._last = EpisodeRecord(
@@ -99,10 +102,16 @@ class HeadlessGraph:
         return self._last
 
     def critique(self, record: EpisodeRecord, ranges: Sequence[CritiqueRange]) -> int:
-        steps, labels = steps_in_ranges(record, ranges)
-        memory, changes = self.learner.critique(record.episode_id, steps, labels)
+        steps, labels, advice = critiqued_steps(record, ranges)
+        result = self.learner.critique(record.episode_id, steps, labels, advice)
+        self.learner.apply(result)
+        return len(result.changes) + len(result.advice_changes)
+
+    def approve(self, record: EpisodeRecord) -> int:
+        memory = self.learner.approve(record.episode_id)
+        added = len(memory) - len(self.learner.memory)
         self.learner.use(memory)
-        return len(changes)
+        return added
 
     @property
     def memory(self) -> Memory:

@@ -32,7 +32,12 @@ class Graph(Protocol):
         ...
 
     def critique(self, record: EpisodeRecord, ranges: Sequence[CritiqueRange]) -> int:
-        """Apply a critique of an episode the learner drove; the number of scaling factors raised."""
+        """Apply a critique of an episode the learner drove; the number of scaling factors
+        raised and datapoints advised."""
+        ...
+
+    def approve(self, record: EpisodeRecord) -> int:
+        """Approve an execution the learner drove into its memory; the datapoints added."""
         ...
 
 
@@ -105,9 +110,12 @@ def run_protocol(graph: Graph, sets: dict[str, list[InitialCondition]], critic: 
         while not (assessment.satisfied or assessment.give_up) and assessment.ranges \
                 and repeats < critic.config.max_repeats:
             graph.critique(record, assessment.ranges)
+            advised = any(r.advice is not None for r in assessment.ranges)
             repeats += 1
             record = execute(initial)
-            assessment = critic.assess(record)
+            assessment = critic.assess(record, advised)
+        if repeats and assessment.satisfied and critic.config.approve:
+            graph.approve(record)
         total += repeats
     run_set("test", "test")
     run_set("test", "critiq")

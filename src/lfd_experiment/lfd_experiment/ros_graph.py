@@ -36,7 +36,7 @@ from lfd_experiment.graph import (
     wait_for_endpoints,
 )
 from lfd_msgs.msg import EpisodeEvent, MemoryStatus
-from lfd_msgs.srv import Critique, GetEpisode, Reset
+from lfd_msgs.srv import Approve, Critique, GetEpisode, Reset
 
 NODES = (("lfd_sim", "simulator"), ("lfd_sim", "teacher"), ("lfd_learner", "learner"),
          ("lfd_critic", "critic"))
@@ -48,7 +48,10 @@ class RosGraph:
         logs = directory / "logs"
         logs.mkdir(exist_ok=True)
         # The phases whose demonstrations the learner adds to its memory (and announces on lfd/memory).
-        self._record_phases = list(node_parameters(parameters, "learner")["record_phases"])
+        learner = node_parameters(parameters, "learner")
+        self._record_phases = list(learner["record_phases"])
+        self._operator_update = learner["operator_update"]
+        self._synthesising = False
         self._processes: list[NodeProcess] = []
         arguments = ros_arguments([parameters])
         for package, executable in NODES:
@@ -71,6 +74,7 @@ class RosGraph:
         self.node.create_subscription(MemoryStatus, "lfd/memory", self._on_memory, STATUS_QOS)
         self._reset = self.node.create_client(Reset, "/simulator/reset")
         self._critique = self.node.create_client(Critique, "/critic/critique")
+        self._approve = self.node.create_client(Approve, "/learner/approve")
         self._get_episode = self.node.create_client(GetEpisode, "/critic/get_episode")
         self._executor = SingleThreadedExecutor()
         self._executor.add_node(self.node)
@@ -83,7 +87,7 @@ class RosGraph:
             raise
 
     def _wait_ready(self, record: bool) -> None:
-        for client in (self._reset, self._critique, self._get_episode):
+        for client in (self._reset, self._critique, self._approve, self._get_episode):
             if not client.wait_for_service(TIMEOUT):
                 self._check_processes()
                 raise GraphError(f"{client.srv_name} did not come up in {TIMEOUT} s")
@@ -136,7 +140,12 @@ class RosGraph:
         if not response.success:
             raise GraphError(f"reset refused: {response.message}")
         episode_id = response.episode_id
+        datapoints = self._memory.datapoints if self._memory is not None else 0
         self._wait(lambda: episode_id in self._ended, f"the end of episode {episode_id}")
+        if self._synthesising and phase == "critique":
+            self._synthesising = False
+            self._wait(lambda: self._memory.datapoints > datapoints,
+                       f"the learner to add the operator datapoints of episode {episode_id}")
         if phase in self._record_phases:
             self._wait(lambda: self._memory is not None and self._memory.last_trajectory == episode_id,
                        f"the learner to add demonstration {episode_id}")
@@ -159,7 +168,15 @@ class RosGraph:
         response = self._call(self._critique, request)
         if not response.success:
             raise GraphError(f"critique of episode {record.episode_id} refused: {response.message}")
+        if self._operator_update == "execute" and any(r.advice is not None for r in ranges):
+            self._synthesising = True  # the repeat's operator steps become datapoints at its end
         return response.datapoints_updated
+
+    def approve(self, record: EpisodeRecord) -> int:
+        response = self._call(self._approve, Approve.Request(episode_id=record.episode_id, source="auto"))
+        if not response.success:
+            raise GraphError(f"approval of episode {record.episode_id} refused: {response.message}")
+        return response.datapoints
 
     def close(self) -> None:
         """Stop the nodes (the recorder last, so that it closes the bag with everything)."""

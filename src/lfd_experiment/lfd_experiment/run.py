@@ -9,12 +9,14 @@ from __future__ import annotations
 import json
 import sys
 import time
+from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 
 from lfd_critic.auto_critic import AutoCritic, AutoCriticConfig
 from lfd_critic.episode import EpisodeRecord
 from lfd_learner.atomic_file import write_atomically
+from lfd_learner.memory import Memory
 from lfd_learner.memory_file import load_memory, save_memory
 from lfd_learner.parameter_file import node_parameters
 from lfd_sim.oracle import Oracle, OracleConfig, run_oracle
@@ -24,6 +26,7 @@ from lfd_experiment.examples import draw_examples
 from lfd_experiment.headless import HeadlessGraph
 from lfd_experiment.methods import Configuration
 from lfd_experiment.metrics import EpisodeSummary, IncompleteRun, Results, percent, summarize
+from lfd_experiment.prediction import RepeatPrediction
 from lfd_experiment.protocol import Progress, ProtocolConfig, run_protocol
 from lfd_experiment.report import write_report
 from lfd_experiment.run_directory import EpisodeLog, write_parameters
@@ -91,7 +94,6 @@ def run_once(spec: RunSpec, directory: Path, progress: Progress | None = None) -
     parameters = run_parameters(spec, directory)
     world = WorldConfig.from_parameters(node_parameters(parameters, "simulator"))
     sets = condition_sets(spec, world, directory)
-    critic = AutoCritic(AutoCriticConfig.from_parameters(node_parameters(parameters, "auto_critic")), world)
     config = ProtocolConfig(seed=spec.seed if spec.seed is not None else ProtocolConfig.seed)
     log = EpisodeLog(directory / "episodes.jsonl")
     episodes: list[EpisodeSummary] = []
@@ -107,8 +109,13 @@ def run_once(spec: RunSpec, directory: Path, progress: Progress | None = None) -
         from lfd_experiment.ros_graph import RosGraph
 
         graph = RosGraph(directory, parameters, record=spec.record)
+        memory: Callable[[], Memory] = lambda: load_memory(directory / "memory.npz")  # noqa: E731
     else:
         graph = HeadlessGraph(parameters)
+        memory = lambda: graph.memory  # noqa: E731
+    critic_config = AutoCriticConfig.from_parameters(node_parameters(parameters, "auto_critic"))
+    critic = AutoCritic(critic_config, world,
+                        RepeatPrediction(parameters, memory) if critic_config.operators else None)
     started, cpu = time.monotonic(), time.process_time()
     interrupted = False
     try:

@@ -34,8 +34,15 @@ class Step:
     index: int  # steps since the last reset
     observation: np.ndarray
     command: Command  # what was sent: the policy's command within the limits
-    datapoints: tuple[int, ...]
+    datapoints: tuple[int, ...]  # group after group (policy.Action)
     distances: tuple[float, ...]
+    neighbours: tuple[int, ...] = ()  # datapoints per group; empty: one each
+    desired: Command | None = None  # the policy's command before the limits (None: as sent)
+
+    @property
+    def wanted(self) -> Command:
+        """What the policy commanded, before the limits."""
+        return self.command if self.desired is None else self.desired
 
 
 class NonFiniteObservation(LfdLearnerError, ValueError):
@@ -54,6 +61,11 @@ class Controller:
         self._tracker = ObservationTracker()
         self._previous = STOP
         self._index = 0
+
+    @property
+    def index(self) -> int:
+        """The index the next step will have."""
+        return self._index
 
     def reset(self) -> None:
         """Start afresh, as at an episode's start: no previous step, the base at rest, steps
@@ -96,7 +108,8 @@ class Controller:
             self.interrupt()
             raise NonFiniteObservation(f"policy command {action.command} is not finite")
         command = limit_command(action.command, self._previous, self.limits, self.dt)
-        step = Step(stamp_ns, self._index, observation, command, action.datapoints, action.distances)
+        step = Step(stamp_ns, self._index, observation, command, action.datapoints, action.distances,
+                    action.neighbours, None if action.command == command else action.command)
         self._previous = command
         self._index += 1
         return step

@@ -109,6 +109,10 @@ class ControllerNode(Node):
 
     # Hooks --------------------------------------------------------------------------------
 
+    def command_of(self, step: Step) -> Command:
+        """What to send for a step: its command within the Table 1 limits."""
+        return step.command
+
     def on_step(self, step: Step, episode: Episode | None) -> None:
         """A step was driven (its command already sent)."""
 
@@ -196,7 +200,7 @@ class ControllerNode(Node):
             self.get_logger().error(f"stopping: {error}", throttle_duration_sec=1.0)
             self.send(STOP, inputs.stamp_ns)
             return
-        self.send(step.command, inputs.stamp_ns)
+        self.send(self.command_of(step), inputs.stamp_ns)
         self.on_step(step, episode)
 
     def send(self, command: Command, stamp_ns: int) -> None:

@@ -6,9 +6,11 @@ A command belongs to the step whose stamp is the latest not after the command's 
 TwistStamped, the stamp the sender gave it; with plain Twist, the time it was received), so
 the order in which steps and commands arrive does not matter. When a step gets several
 commands, the last one counts, as it is the one the base held; a step with none holds the
-command before it. Commands are kept within the base's limits exactly as the learner's own
-commands are (command.limit_command), so replaying the recorded deltas from rest reproduces
-the limited commands.
+command before it. The deltas are those of the commands kept within the base's limits exactly as
+the learner's own commands are (command.limit_command), so replaying them from rest reproduces
+the limited commands; the trajectory also keeps each step's command as the demonstrator sent it
+(before the limits where the demonstrator sends it so, as a person's teleop and the teacher node
+do), which a learner of commands (policy.py, actions "command") learns from.
 
 The same class builds trajectories live in the learner node and offline from recorded bags.
 """
@@ -73,7 +75,7 @@ class DemonstrationRecorder:
                          len(commands))
             stamps, commands = stamps[first:], commands[first:]
         previous = held = STOP
-        actions = []
+        actions, sent = [], []
         for command in commands:
             held = command if command is not None else held
             limited = limit_command(held, previous, self.limits, self.dt)
@@ -81,6 +83,8 @@ class DemonstrationRecorder:
             action[OMEGA] = limited.omega - previous.omega
             action[V] = limited.v - previous.v
             actions.append(action)
+            sent.append((held.omega, held.v))
             previous = limited
         observations = [self._steps[stamp] for stamp in stamps]
-        return Trajectory(np.array(observations).reshape(-1, 6), np.array(actions).reshape(-1, 2))
+        return Trajectory(np.array(observations).reshape(-1, 6), np.array(actions).reshape(-1, 2),
+                          np.array(sent).reshape(-1, 2))

@@ -8,8 +8,11 @@ Besides what every ControllerNode does (controller_node.py):
     publishes  lfd/decision (lfd_msgs/Decision) at every step it drives: the trace credit
                assignment needs; lfd/memory (lfd_msgs/MemoryStatus) whenever M changes
     serves     ~/apply_critique (lfd_msgs/srv/ApplyCritique): Eq. 3 over per-step labels of an
-               episode it drove; M is saved before the answer, and a refused request (or a
-               failed save) leaves M and its file exactly as they were
+               episode it drove, with the advice operators some steps carry (learner.py); M is
+               saved before the answer, and a refused request (or a failed save) leaves M and
+               its file exactly as they were
+               ~/approve (lfd_msgs/srv/Approve): an execution it drove enters M as a trajectory
+               of its own; each approval goes out on lfd/approval (lfd_msgs/Approval)
                ~/demonstrate (std_srvs/srv/SetBool): true starts, false stops, a demonstration
                a person marks (with any teleop on cmd_vel); see below
 
@@ -46,9 +49,10 @@ from lfd_learner.memory import Memory
 from lfd_learner.memory_file import MemoryFileError, load_memory, save_memory
 from lfd_learner.messages import decision_msg, set_time, to_time
 from lfd_learner.nodes import COMMAND_QOS, DECISION_QOS, EVENT_QOS, STATUS_QOS, spin
+from lfd_learner.operators import OperatorError, advice_of
 from lfd_learner.serialized import command_from_data
-from lfd_msgs.msg import Decision, DemonstrationEvent, EpisodeEvent, MemoryStatus
-from lfd_msgs.srv import ApplyCritique
+from lfd_msgs.msg import Approval, Decision, DemonstrationEvent, EpisodeEvent, MemoryStatus
+from lfd_msgs.srv import ApplyCritique, Approve
 
 
 @dataclass
@@ -75,6 +79,12 @@ class LearnerNode(ControllerNode):
         self.declare_parameter("traces_kept", 500)
         self.demonstration_grace = self.declare_parameter("demonstration_grace", 1.0).value
         self.declare_parameter("demonstration_from_first_command", True)
+        defaults = LearnerSettings(self.limits, self.dt)
+        for name in ("actions", "omega_model", "omega_neighbours", "v_model", "v_neighbours",
+                     "operator_update"):
+            self.declare_parameter(name, getattr(defaults, name))
+        for name in ("omega_inputs", "v_inputs"):
+            self._string_list(name, list(getattr(defaults, name)))
         settings = LearnerSettings.from_parameters(
             {name: self.get_parameter(name).value for name in LearnerSettings.parameter_names()})
         lookup = settings.lookup
@@ -108,7 +118,9 @@ class LearnerNode(ControllerNode):
                                  raw=True)
         self.demonstration_publisher = self.create_publisher(DemonstrationEvent, "lfd/demonstration",
                                                              EVENT_QOS)
+        self.approval_publisher = self.create_publisher(Approval, "lfd/approval", EVENT_QOS)
         self.create_service(ApplyCritique, "~/apply_critique", self._on_apply_critique)
+        self.create_service(Approve, "~/approve", self._on_approve)
         self.create_service(SetBool, "~/demonstrate", self._on_demonstrate)
         self._publish_status()
 
@@ -149,7 +161,9 @@ class LearnerNode(ControllerNode):
         if marked is not None and marked.start_ns is not None and marked.end_ns is None:
             self._stop_marked(episode.end_ns, f"episode {episode.episode_id} ended")
         if episode.role is Role.DRIVE:
-            self.learner.end_episode(episode.episode_id, episode.end_ns)
+            synthesised = self.learner.end_episode(episode.episode_id, episode.end_ns)
+            if synthesised is not None and self._commit(synthesised):
+                self._publish_status()
         if self._recording is not None and self._recording[0] is episode:
             if not episode.begun:
                 self._recording = None  # one it did not see run (ControllerNode logs it)
@@ -320,23 +334,54 @@ class LearnerNode(ControllerNode):
                            response: ApplyCritique.Response) -> ApplyCritique.Response:
         response.memory_revision = self.memory.revision
         try:
-            memory, changes = self.learner.critique(request.episode_id, list(request.steps),
-                                                    list(request.g))
-        except CritiqueError as error:
+            advice = advice_of(list(request.operator_name), list(request.strength), len(request.steps))
+            result = self.learner.critique(request.episode_id, list(request.steps), list(request.g),
+                                           advice)
+        except (CritiqueError, OperatorError) as error:
             response.success, response.message = False, str(error)
             return response
-        if not self._commit(memory):
+        if not self._commit(result.memory):
             response.success, response.message = False, f"could not save {self.memory_file}"
             return response
+        self.learner.apply(result)
         self._publish_status()
         response.success = True
         bad = sum(g < 1.0 for g in request.g)
-        response.message = f"{bad} bad steps, {len(changes)} scaling factors raised"
+        response.message = (f"{bad} bad steps, {len(result.changes)} scaling factors raised, "
+                            f"{len(result.advice_changes)} advised"
+                            + (f", {len(result.pending)} operator steps for the next execution"
+                               if result.pending else ""))
+        response.memory_revision = result.memory.revision
+        response.datapoint = [change.datapoint for change in result.changes]
+        response.group = [change.group for change in result.changes]
+        response.m_before = [change.m_before for change in result.changes]
+        response.m_after = [change.m_after for change in result.changes]
+        response.advised = [change.datapoint for change in result.advice_changes]
+        response.kind = [change.kind for change in result.advice_changes]
+        response.advice_before = [change.before for change in result.advice_changes]
+        response.advice_after = [change.after for change in result.advice_changes]
+        return response
+
+    def _on_approve(self, request: Approve.Request, response: Approve.Response) -> Approve.Response:
+        response.memory_revision = self.memory.revision
+        try:
+            memory = self.learner.approve(request.episode_id)
+        except CritiqueError as error:
+            response.success, response.message = False, str(error)
+            return response
+        added = len(memory) - len(self.memory)
+        if not self._commit(memory):
+            response.success, response.message = False, f"could not save {self.memory_file}"
+            return response
+        response.success = True
+        response.datapoints = added
+        response.message = f"episode {request.episode_id}: {response.datapoints} datapoints added"
         response.memory_revision = memory.revision
-        response.datapoint = [change.datapoint for change in changes]
-        response.group = [change.group for change in changes]
-        response.m_before = [change.m_before for change in changes]
-        response.m_after = [change.m_after for change in changes]
+        approval = Approval(episode_id=request.episode_id, source=request.source,
+                            datapoints=response.datapoints, memory_revision=memory.revision)
+        approval.header.stamp = to_time(self.get_clock().now().nanoseconds)
+        self.approval_publisher.publish(approval)
+        self._publish_status()
         return response
 
     # Memory -------------------------------------------------------------------------------

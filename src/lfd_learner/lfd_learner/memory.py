@@ -38,18 +38,30 @@ LOOKUPS: dict[str, tuple[LookupGroup, ...]] = {
 }
 
 
+ORIGINS = ("demonstration", "approved", "operator")  # where a datapoint came from
+DEMONSTRATION, APPROVED, OPERATOR = range(3)
+ADVICE_KINDS = 3  # operators.KINDS: lead, turn, speed
+
+
 @dataclass(frozen=True)
 class Trajectory:
-    """One demonstration: the observation at each step and the action the teacher took there."""
+    """One trajectory of the memory: the observation at each step, the delta action taken there,
+    and the command (omega_cmd, v_cmd) that was sent for it. Without commands, they are what
+    the deltas replay to from rest."""
 
     observations: np.ndarray  # (k, 6)
     actions: np.ndarray  # (k, 2)
+    commands: np.ndarray | None = None  # (k, 2)
 
     def __post_init__(self) -> None:
         if self.observations.shape != (len(self.observations), len(OBSERVATION_NAMES)):
             raise ValueError(f"observations must be (k, 6), got {self.observations.shape}")
         if self.actions.shape != (len(self.observations), len(ACTION_NAMES)):
             raise ValueError(f"actions must be ({len(self.observations)}, 2), got {self.actions.shape}")
+        if self.commands is None:
+            object.__setattr__(self, "commands", np.cumsum(self.actions, axis=0))
+        elif np.shape(self.commands) != self.actions.shape:
+            raise ValueError(f"commands must be ({len(self.observations)}, 2), got {np.shape(self.commands)}")
 
     def __len__(self) -> int:
         return len(self.observations)
@@ -69,40 +81,59 @@ def _frozen(array: np.ndarray, dtype: type) -> np.ndarray:
 
 @dataclass(frozen=True, eq=False)
 class Memory:
-    """M: datapoints (observation, action, trajectory id, step) with their scaling factors m.
+    """M: datapoints (observation, action, command, trajectory id, step, origin) with their
+    scaling factors m and the advice operators have put on them.
 
-    Arrays are read-only; an update makes a new Memory (with_m), which is what lets a refused
-    critique leave M exactly as it was.
+    Arrays are read-only; an update makes a new Memory (with_update), which is what lets a
+    refused critique leave M exactly as it was. The memory file keeps every field, so that each
+    datapoint's origin can be audited and the advice on it undone.
     """
 
     lookup: str
     observations: np.ndarray  # (n, 6)
-    actions: np.ndarray  # (n, 2)
-    trajectory: np.ndarray  # (n,) id of the demonstration each datapoint comes from
-    step: np.ndarray  # (n,) index of the datapoint within its demonstration
+    actions: np.ndarray  # (n, 2) delta_omega_cmd, delta_v_cmd
+    trajectory: np.ndarray  # (n,) id of the trajectory each datapoint comes from
+    step: np.ndarray  # (n,) index of the datapoint within its trajectory
     m: np.ndarray  # (n, groups) >= 1
     revision: int = 0  # critiques applied
+    commands: np.ndarray | None = None  # (n, 2) omega_cmd, v_cmd sent (default: replayed deltas)
+    origin: np.ndarray | None = None  # (n,) ORIGINS index (default: demonstration)
+    # (n, ADVICE_KINDS) signed strength of each kind of operator on the datapoint (default 0):
+    # its action counts as its own plus the operator's offset (policy.py, operators.py)
+    advice: np.ndarray | None = None
     _scale: np.ndarray = field(init=False, repr=False, compare=False)
 
     def __post_init__(self) -> None:
         if self.lookup not in LOOKUPS:
             raise ValueError(f"unknown lookup {self.lookup!r}; known: {', '.join(LOOKUPS)}")
         n = len(self.observations)
+        if np.shape(self.actions) == (n, len(ACTION_NAMES)) and np.shape(self.step) == (n,):
+            if self.commands is None:
+                object.__setattr__(self, "commands", _replayed(self.actions, self.step))
+            if self.origin is None:
+                object.__setattr__(self, "origin", np.zeros(n, np.uint8))
+            if self.advice is None:
+                object.__setattr__(self, "advice", np.zeros((n, ADVICE_KINDS)))
         shapes = {
             "observations": (np.shape(self.observations), (n, len(OBSERVATION_NAMES))),
             "actions": (np.shape(self.actions), (n, len(ACTION_NAMES))),
             "trajectory": (np.shape(self.trajectory), (n,)),
             "step": (np.shape(self.step), (n,)),
             "m": (np.shape(self.m), (n, len(LOOKUPS[self.lookup]))),
+            "commands": (np.shape(self.commands), (n, len(ACTION_NAMES))),
+            "origin": (np.shape(self.origin), (n,)),
+            "advice": (np.shape(self.advice), (n, ADVICE_KINDS)),
         }
         for name, (shape, expected) in shapes.items():
             if shape != expected:
                 raise ValueError(f"memory {name} has shape {shape}, expected {expected}")
-        for name, dtype in (("observations", np.float64), ("actions", np.float64), ("m", np.float64),
-                            ("trajectory", np.int64), ("step", np.int64)):
+        for name, dtype in FIELDS.items():
             object.__setattr__(self, name, _frozen(getattr(self, name), dtype))
-        if not (np.isfinite(self.observations).all() and np.isfinite(self.actions).all()):
-            raise ValueError("memory observations and actions must be finite")
+        if not all(np.isfinite(getattr(self, name)).all()
+                   for name in ("observations", "actions", "commands", "advice")):
+            raise ValueError("memory observations, actions, commands and advice must be finite")
+        if (self.origin >= len(ORIGINS)).any():
+            raise ValueError(f"memory origin must be one of {', '.join(map(str, range(len(ORIGINS))))}")
         if not (np.isfinite(self.m).all() and (self.m >= 1.0).all()):
             raise ValueError("memory scaling factors m must be finite and >= 1")
         if self.revision < 0:
@@ -114,7 +145,7 @@ class Memory:
     def empty(cls, lookup: str = "grouped") -> Memory:
         groups = len(LOOKUPS.get(lookup, ()))
         return cls(lookup, np.empty((0, 6)), np.empty((0, 2)), np.empty(0, np.int64),
-                   np.empty(0, np.int64), np.empty((0, groups)))
+                   np.empty(0, np.int64), np.empty((0, groups)), commands=np.empty((0, 2)))
 
     @classmethod
     def from_demonstrations(cls, demonstrations: Sequence[tuple[int, Trajectory]],
@@ -142,8 +173,10 @@ class Memory:
         """Observations (one or many) in range-normalised coordinates: o / range."""
         return observations / self._scale
 
-    def with_demonstration(self, trajectory_id: int, trajectory: Trajectory) -> Memory:
-        """M with one more demonstration appended; its datapoints start at m = 1."""
+    def with_demonstration(self, trajectory_id: int, trajectory: Trajectory,
+                           origin: int = DEMONSTRATION) -> Memory:
+        """M with one more trajectory appended (a demonstration, an approved execution or the
+        datapoints an operator synthesised); its datapoints start at m = 1, without advice."""
         k = len(trajectory)
         return Memory(
             self.lookup,
@@ -153,8 +186,37 @@ class Memory:
             np.concatenate([self.step, np.arange(k, dtype=np.int64)]),
             np.concatenate([self.m, np.ones((k, len(self.groups)))]),
             self.revision,
+            np.concatenate([self.commands, trajectory.commands]),
+            np.concatenate([self.origin, np.full(k, origin, np.uint8)]),
+            np.concatenate([self.advice, np.zeros((k, ADVICE_KINDS))]),
         )
 
+    def with_update(self, m: np.ndarray | None = None, advice: np.ndarray | None = None) -> Memory:
+        """M after one more critique: new scaling factors, new advice, or both."""
+        return replace(self, m=self.m if m is None else m,
+                       advice=self.advice if advice is None else advice, revision=self.revision + 1)
+
     def with_m(self, m: np.ndarray) -> Memory:
-        """M with new scaling factors after one more critique."""
-        return replace(self, m=m, revision=self.revision + 1)
+        """M with new scaling factors after one more critique (Eq. 3)."""
+        return self.with_update(m=m)
+
+    def previous(self) -> np.ndarray:
+        """For each datapoint, the index of the one before it in its trajectory; -1 at a
+        trajectory's first step."""
+        index = np.arange(len(self)) - 1
+        first = np.ones(len(self), dtype=bool)
+        first[1:] = (self.trajectory[1:] != self.trajectory[:-1]) | (self.step[1:] != self.step[:-1] + 1)
+        return np.where(first, -1, index)
+
+
+FIELDS = {"observations": np.float64, "actions": np.float64, "trajectory": np.int64, "step": np.int64,
+          "m": np.float64, "commands": np.float64, "origin": np.uint8, "advice": np.float64}
+
+
+def _replayed(actions: np.ndarray, step: np.ndarray) -> np.ndarray:
+    """The commands the deltas replay to from rest, trajectory by trajectory (a step 0 starts one)."""
+    commands = np.array(actions, dtype=np.float64, copy=True).reshape(-1, len(ACTION_NAMES))
+    for i in range(1, len(commands)):
+        if step[i] != 0:
+            commands[i] += commands[i - 1]
+    return commands

@@ -130,9 +130,13 @@ def decision_from_cdr(data: bytes) -> tuple[int, Step, int] | None:
     observation, offset = _cdr_array(data, order, offset, "d", 6)
     datapoints, offset = _cdr_sequence(data, order, offset, "I")
     distances, offset = _cdr_sequence(data, order, offset, "d")
-    (v, _, _, _, _, omega), _ = _cdr_array(data, order, offset, "d", 6)  # command
+    (v, _, _, _, _, omega), offset = _cdr_array(data, order, offset, "d", 6)  # command
+    neighbours, offset = _cdr_sequence(data, order, offset, "I")
+    (desired_v, _, _, _, _, desired_omega), _ = _cdr_array(data, order, offset, "d", 6)
+    command, desired = Command(v, omega), Command(desired_v, desired_omega)
     step = Step(stamp_ns=stamp_ns, index=index, observation=np.array(observation, dtype=np.float64),
-                command=Command(v, omega), datapoints=datapoints, distances=distances)
+                command=command, datapoints=datapoints, distances=distances, neighbours=neighbours,
+                desired=None if desired == command else desired)
     return episode_id, step, memory_revision
 
 
@@ -171,16 +175,21 @@ def decision_msg(step: Step, episode_id: int, memory_revision: int,
     msg.datapoint = list(step.datapoints)
     msg.distance = [float(value) for value in step.distances]
     set_twist(msg.command, step.command)
+    msg.neighbours = list(step.neighbours)
+    set_twist(msg.desired, step.wanted)
     return msg
 
 
 def step_from_decision(msg: Decision) -> Step:
     """The step a Decision reports (the inverse of decision_msg)."""
+    command, desired = command_from_twist(msg.command), command_from_twist(msg.desired)
     return Step(
         stamp_ns=to_ns(msg.header.stamp),
         index=msg.step,
         observation=np.array(msg.observation, dtype=np.float64),
-        command=command_from_twist(msg.command),
+        command=command,
         datapoints=tuple(int(j) for j in msg.datapoint),
         distances=tuple(float(value) for value in msg.distance),
+        neighbours=tuple(int(k) for k in msg.neighbours),
+        desired=None if desired == command else desired,
     )

@@ -60,6 +60,10 @@ class ScaledNearestNeighbour:
     def __len__(self) -> int:
         return len(self._rows)
 
+    @property
+    def points(self) -> np.ndarray:
+        return self._points
+
     def query(self, z: np.ndarray, m: np.ndarray | Sequence[float],
               m_list: Sequence[float] | None = None) -> tuple[int, float]:
         """(index, D) of the datapoint with the smallest scaled distance to z.
@@ -88,6 +92,28 @@ class ScaledNearestNeighbour:
             if k == n or float(plain.reshape(-1)[-1]) * (1.0 - _SLACK) > best:
                 return best_index, best
             k = min(4 * k, n)
+
+    def query_k(self, z: np.ndarray, m: np.ndarray, k: int) -> tuple[np.ndarray, np.ndarray]:
+        """The k datapoints with the smallest scaled distances to z, nearest first (ties by the
+        lowest index), and those distances: exact under m >= 1 as query() is.
+
+        Args:
+            z: the query, in the same coordinates as the datapoints.
+            m: the scaling factor of every datapoint (an array), each >= 1.
+            k: how many, at most the number of datapoints.
+        """
+        n = len(self._rows)
+        k = min(k, n)
+        query = np.asarray(z, dtype=np.float64).reshape(1, -1)
+        candidates = min(n, max(_FIRST_K, 2 * k))
+        while True:
+            plain, indices = self._tree.query(query, k=candidates, sqr_dists=True)
+            indices = indices.reshape(-1).astype(np.intp)
+            distances = scaled_distances(query[0], self._points[indices], m[indices])
+            order = np.lexsort((indices, distances))[:k]
+            if candidates == n or float(plain.reshape(-1)[-1]) * (1.0 - _SLACK) > distances[order[-1]]:
+                return indices[order], distances[order]
+            candidates = min(4 * candidates, n)
 
     def _nearest_of(self, candidates: list[int], z: list[float], m: Sequence[float]) -> tuple[int, float]:
         """scaled_distances and its argmin with the tie rule, on scalars in the same order."""

@@ -4,10 +4,16 @@ A ControllerNode (lfd_learner/controller_node.py: inputs, episodes, safety) whos
 teacher's rules. It drives in the phases in drive_phases (train: demonstrations the learner
 records; teacher: the teacher's own evaluation). Any other source of commands on cmd_vel, such
 as a person with a teleop, can demonstrate instead of it.
+
+It stands in for such a person: with limit_commands false it sends the command its rules want
+and leaves the Table 1 limits to the base (the simulator applies them, so the robot moves exactly
+as with limited commands), and the learner records what was wanted.
 """
 
 from __future__ import annotations
 
+from lfd_learner.command import Command
+from lfd_learner.controller import Step
 from lfd_learner.controller_node import ControllerNode
 from lfd_learner.nodes import spin
 
@@ -22,6 +28,10 @@ class TeacherNode(ControllerNode):
                       for name in TeacherRules.__dataclass_fields__}
         rules = TeacherRules.from_parameters(parameters)
         self.controller.policy = TeacherPolicy(rules, self.limits, self.dt)
+        self.sends_limited = self.declare_parameter("limit_commands", False).value
+
+    def command_of(self, step: Step) -> Command:
+        return step.command if self.sends_limited else step.wanted
 
 
 def main(args: list[str] | None = None) -> None:
