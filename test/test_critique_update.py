@@ -5,9 +5,9 @@ from __future__ import annotations
 import numpy as np
 import pytest
 from lfd_learner.critique_update import AdviceChange, Change, CritiquedStep, CritiqueError, critique_update
-from lfd_learner.operators import LEAD, SPEED, Advice
 from lfd_learner.memory import Memory, Trajectory
 from lfd_learner.memory_file import memory_bytes
+from lfd_learner.operators import LEAD, SPEED, Advice
 
 # Three datapoints; the ranges are 2 in the omega group's dimensions and 4 in the v group's,
 # so in normalised coordinates p0 = 0, p1 = 0.5 and p2 = 1 in every dimension.
@@ -103,7 +103,8 @@ VALID = CritiquedStep(A, (0, 2), 0.0)
     ([VALID, CritiquedStep(A, (0, 2), 2.0)], {}, "label g"),
     ([VALID, CritiquedStep(A, (0, 2), -0.5)], {}, "label g"),
     ([VALID, CritiquedStep(A, (0, 2), float("nan"))], {}, "label g"),
-    ([VALID, CritiquedStep(A, (0,), 0.0)], {}, r"1 datapoints in groups of \(1, 1\) for a memory with 2 lookup groups"),
+    ([VALID, CritiquedStep(A, (0,), 0.0)], {},
+     r"1 datapoints in groups of \(1, 1\) for a memory with 2 lookup groups"),
     ([VALID, CritiquedStep(A, (0, 1, 2), 0.0)], {}, "3 datapoints"),
     ([VALID, CritiquedStep(A, (0, 3), 0.0)], {}, "outside a memory of 3"),
     ([VALID, CritiquedStep(A, (-1, 0), 0.0)], {}, "outside"),

@@ -105,7 +105,8 @@ def test_an_executed_operator_is_applied_on_the_repeat_and_its_steps_become_data
     assert synthesised is not None and len(synthesised) == len(memory) + 3
     np.testing.assert_array_equal(synthesised.origin[-3:], [OPERATOR] * 3)
     np.testing.assert_array_equal(synthesised.trajectory[-3:], [8] * 3)
-    np.testing.assert_array_equal(synthesised.commands[-3:], [[s.wanted.omega, s.wanted.v] for s in repeat[3:6]])
+    np.testing.assert_array_equal(synthesised.commands[-3:],
+                                  [[s.wanted.omega, s.wanted.v] for s in repeat[3:6]])
     learner.use(synthesised)
     learner.begin_episode(9)  # executed once: nothing pending any more
     assert learner.end_episode(9, 0) is None

@@ -14,6 +14,7 @@ requirement, the stop on stale inputs, runs on the wall clock (see its test).
 from __future__ import annotations
 
 import math
+import tempfile
 import time
 from collections.abc import Iterator, Sequence
 from dataclasses import dataclass
@@ -29,11 +30,12 @@ from lfd_learner.critique_update import CritiquedStep, critique_update
 from lfd_learner.demonstration import DemonstrationRecorder
 from lfd_learner.geometry import Pose2D, quaternion_from_yaw
 from lfd_learner.inputs import Inputs, pair
-from lfd_learner.memory import OMEGA, Memory, Trajectory, V
+from lfd_learner.memory import APPROVED, OMEGA, Memory, Trajectory, V
 from lfd_learner.memory_file import load_memory, memory_bytes, save_memory
 from lfd_learner.messages import ball_from_msg, command_from_twist, odometry_from_msg, to_ns, to_time
 from lfd_learner.nodes import EVENT_QOS, INPUT_QOS, STATUS_QOS
 from lfd_learner.observations import ObservationTracker
+from lfd_learner.operators import LEAD, Advice
 from lfd_learner.policy import NearestNeighbourPolicy
 from nav_msgs.msg import Odometry as OdometryMsg
 from rclpy.node import Node
@@ -42,8 +44,8 @@ from ros_helpers import call_service, spinning_node, wait_for
 from rosgraph_msgs.msg import Clock
 from std_srvs.srv import SetBool
 
-from lfd_msgs.msg import Decision, DemonstrationEvent, EpisodeEvent, MemoryStatus
-from lfd_msgs.srv import ApplyCritique, Reset
+from lfd_msgs.msg import Approval, Decision, DemonstrationEvent, EpisodeEvent, MemoryStatus
+from lfd_msgs.srv import ApplyCritique, Approve, Reset
 
 REPO = Path(__file__).resolve().parents[1]
 PARAMETERS = REPO / "config" / "lfd.yaml"
@@ -129,6 +131,9 @@ class World:
         node.create_subscription(MemoryStatus, "lfd/memory", self.statuses.append, STATUS_QOS)
         self.enable_client = node.create_client(SetBool, "/learner/enable")
         self.critique_client = node.create_client(ApplyCritique, "/learner/apply_critique")
+        self.approve_client = node.create_client(Approve, "/learner/approve")
+        self.approvals: list[Approval] = []
+        node.create_subscription(Approval, "lfd/approval", self.approvals.append, EVENT_QOS)
 
     def _on_command(self, msg: TwistStamped | Twist) -> None:
         self.commands.append((to_ns(msg.header.stamp) if self.stamped else None, command_from_twist(msg)))
@@ -200,9 +205,15 @@ class World:
     def enable(self, on: bool) -> SetBool.Response:
         return call_service(self.enable_client, SetBool.Request(data=on), TIMEOUT)
 
-    def critique(self, episode_id: int, steps: Sequence[int], g: Sequence[float]) -> ApplyCritique.Response:
-        request = ApplyCritique.Request(episode_id=episode_id, steps=list(steps), g=list(g))
+    def critique(self, episode_id: int, steps: Sequence[int], g: Sequence[float],
+                 operators: Sequence[str] = (), strengths: Sequence[float] = ()) -> ApplyCritique.Response:
+        request = ApplyCritique.Request(episode_id=episode_id, steps=list(steps), g=list(g),
+                                        operator_name=list(operators), strength=list(strengths))
         return call_service(self.critique_client, request, TIMEOUT)
+
+    def approve(self, episode_id: int) -> Approve.Response:
+        request = Approve.Request(episode_id=episode_id, source="test")
+        return call_service(self.approve_client, request, TIMEOUT)
 
 
 @pytest.fixture
@@ -255,6 +266,12 @@ def assert_decision_is(decision: Decision, step: Step, episode_id: int, revision
     assert tuple(decision.datapoint) == step.datapoints
     assert tuple(decision.distance) == step.distances
     assert command_from_twist(decision.command) == step.command
+
+
+def load_memory_bytes(data: bytes) -> Memory:
+    path = Path(tempfile.mkdtemp()) / "memory.npz"
+    path.write_bytes(data)
+    return load_memory(path)
 
 
 def log_text(process: NodeProcess) -> str:
@@ -688,7 +705,7 @@ def test_a_critique_raises_exactly_the_m_of_the_datapoints_used_at_bad_steps(
 
     critiqued = [CritiquedStep(np.array(d.observation), tuple(d.datapoint), label)
                  for d, label in zip(decisions, g, strict=True)]
-    expected, changes = critique_update(before, critiqued)
+    expected, changes, _ = critique_update(before, critiqued)
     after = load_memory(memory_file)
     assert memory_file.read_bytes() == memory_bytes(expected)
     changed = {(int(j), int(k)) for j, k in np.argwhere(after.m != before.m)}
@@ -729,6 +746,69 @@ def test_refused_critiques_leave_the_memory_file_byte_identical(
     accepted = world.critique(1, [0, 1], [0.0, 0.0])  # the service itself works
     assert accepted.success and accepted.memory_revision == 1
     assert memory_file.read_bytes() != before
+
+
+def test_a_critique_with_operators_advises_the_datapoints_it_used_and_refusals_change_nothing(
+        world: World, node_processes: list, tmp_path: Path) -> None:
+    """lead_more:2 on steps 5-14 (update credit): the learner's answer lists the advice it set,
+    which is exactly the pure update's, and the file holds it; an unknown operator, a strength
+    out of range, an operator on a good step or lists that do not match are refused, the file
+    byte-identical."""
+    memory_file = saved_memory(tmp_path)
+    start_learner(node_processes, tmp_path, memory_file)
+    world.wait_for_learner()
+    decisions = world.run_episode(3, 5_000_000_000, states(30))
+    before = memory_file.read_bytes()
+    for operators, strengths, g, message in (
+            (["lead_harder"], [1.0], [0.0], "unknown operator 'lead_harder'"),
+            (["lead_more"], [9.0], [0.0], "strength must be in (0, 5]"),
+            (["lead_more"], [1.0], [1.0], "on a step labelled good"),
+            (["lead_more", "faster"], [1.0], [0.0], "2 operators and 1 strengths for 1 steps")):
+        refused = world.critique(3, [4], g, operators, strengths)
+        assert not refused.success and message in refused.message, refused.message
+        assert memory_file.read_bytes() == before
+    steps = list(range(5, 15))
+    response = world.critique(3, steps, [0.0] * 10, ["lead_more"] * 10, [2.0] * 10)
+    assert response.success, response.message
+    memory = load_memory(memory_file)
+    critiqued = [CritiquedStep(np.array(decisions[i].observation), tuple(decisions[i].datapoint), 0.0,
+                               advice=Advice.of("lead_more", 2.0)) for i in steps]
+    expected, changes, advised = critique_update(load_memory_bytes(before), critiqued)
+    assert memory_file.read_bytes() == memory_bytes(expected)
+    assert changes == [] and list(response.datapoint) == []
+    assert sorted(response.advised) == sorted({decisions[i].datapoint[0] for i in steps})
+    assert list(zip(response.advised, response.kind, response.advice_after, strict=True)) == [
+        (a.datapoint, a.kind, a.after) for a in advised]
+    np.testing.assert_array_equal(np.flatnonzero(memory.advice[:, LEAD]), sorted(response.advised))
+
+
+def test_an_approved_execution_enters_the_memory_and_is_published(
+        world: World, node_processes: list, tmp_path: Path) -> None:
+    memory_file = saved_memory(tmp_path)
+    start_learner(node_processes, tmp_path, memory_file)
+    world.wait_for_learner()
+    decisions = world.run_episode(1, 5_000_000_000, states(12))
+    world.start_episode(2, 20_000_000_000)  # still running
+    world.step(20_000_000_000, states(1)[0])
+    before = memory_file.read_bytes()
+    for episode_id, message in ((99, "episode 99 is not one this learner drove"),
+                                (2, "episode 2 has not ended")):
+        refused = world.approve(episode_id)
+        assert not refused.success and message in refused.message, refused.message
+        assert memory_file.read_bytes() == before
+    approved = world.approve(1)
+    assert approved.success, approved.message
+    assert (approved.datapoints, approved.memory_revision) == (12, 0)
+    memory = load_memory(memory_file)
+    np.testing.assert_array_equal(memory.observations[-12:], [d.observation for d in decisions])
+    np.testing.assert_array_equal(memory.origin[-12:], [APPROVED] * 12)
+    np.testing.assert_array_equal(memory.trajectory[-12:], [1] * 12)
+    approval = wait_for(lambda: world.approvals, TIMEOUT)
+    assert approval and (approval[0].episode_id, approval[0].datapoints) == (1, 12)
+    after = memory_file.read_bytes()
+    again = world.approve(1)
+    assert not again.success and "approved already" in again.message
+    assert memory_file.read_bytes() == after
 
 
 # --- Marked demonstrations (teach demo start|stop) -------------------------------------------

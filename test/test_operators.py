@@ -111,7 +111,8 @@ def test_a_policy_acts_with_the_advice_on_its_datapoints() -> None:
     memory = memory_of_one_trajectory()
     advice = np.zeros((3, 3))
     advice[:, SPEED] = -0.25
-    policy = NearestNeighbourPolicy(memory.with_update(advice=advice), PolicyOptions(actions="command", dt=DT))
+    options = PolicyOptions(actions="command", dt=DT)
+    policy = NearestNeighbourPolicy(memory.with_update(advice=advice), options)
     action = policy.act(memory.observations[2], Command(0.0, 0.0))
     assert action.datapoints == (2, 0)  # the v group's inputs are the same for all: the lowest index
     assert math.isclose(action.command.v, 0.5 - 0.25) and math.isclose(action.command.omega, 1.2)

@@ -22,6 +22,7 @@ from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
+from lfd_learner.operators import Advice, OperatorError
 from lfd_sim.world import Bounds, EpisodeInfo
 
 from lfd_critic.episode import EpisodeRecord
@@ -82,7 +83,16 @@ def parse_range(value: Any, number: int) -> CritiqueRange:
         fields[name] = _number(value[name], f"range {number}: {name}")
     if not 0.0 <= fields["g"] <= 1.0:
         raise PageRequestError(f"range {number}: g must be in [0, 1] (0 bad, 1 good), got {fields['g']:g}")
-    return CritiqueRange(fields["start"], fields["end"], fields["g"])
+    name = value.get("operator", "")
+    if not isinstance(name, str):
+        raise PageRequestError(f"range {number}: operator must be a name, got {json.dumps(name)}")
+    advice = None
+    if name:
+        try:
+            advice = Advice.of(name, _number(value.get("strength"), f"range {number}: strength"))
+        except OperatorError as error:
+            raise PageRequestError(f"range {number}: {error}") from None
+    return CritiqueRange(fields["start"], fields["end"], fields["g"], advice)
 
 
 def parse_critique(text: str | bytes) -> CritiqueRequest:

@@ -42,6 +42,7 @@ import rclpy
 from aiohttp import WSMsgType, web
 from ament_index_python.packages import get_package_share_directory
 from lfd_learner.nodes import EVENT_QOS, STATUS_QOS
+from lfd_learner.operators import OPERATORS
 from lfd_learner.parameter_file import node_parameters
 from lfd_sim.messages import episode_info_from_msg
 from lfd_sim.world import WorldConfig
@@ -125,7 +126,8 @@ class PageServer:
         self.sockets: set[web.WebSocketResponse] = set()
         self.calls = asyncio.Semaphore(node.max_calls)
         self.critiquing = asyncio.Lock()
-        self.state: dict[str, Any] = {"episodes": [], "critic": False, "learner": False}
+        self.state: dict[str, Any] = {"episodes": [], "critic": False, "learner": False,
+                                      "operators": {op.name: op.max_strength for op in OPERATORS.values()}}
         node.changed = lambda: self.loop.call_soon_threadsafe(self._push)
         self.app = web.Application(client_max_size=MAX_BODY, middlewares=[self._errors])
         web_root = Path(get_package_share_directory("lfd_critic")) / "web"

@@ -5,15 +5,17 @@
 const COLOURS = { none: "#1f77b4", good: "#2ca02c", bad: "#d62728", ball: "#ff7f0e",
                   circle: "#9467bd", bounds: "#000" };
 const TICK = 0.2; // s between labelled time ticks
-// The fields of one range, read from its row and sent as they are. Issue 11 adds
-// {name: "operator", ...} and {name: "strength", ...} here and a column in index.html.
+// The fields of one range, read from its row and sent as they are (the server checks them).
 const RANGE_FIELDS = [
   { name: "start", read: (row) => numberOrText(row.querySelector(".start").value) },
   { name: "end", read: (row) => numberOrText(row.querySelector(".end").value) },
   { name: "g", read: (row) => numberOrText(row.querySelector(".g").value) },
+  { name: "operator", read: (row) => row.querySelector(".operator").value },
+  { name: "strength", read: (row) => numberOrText(row.querySelector(".strength").value) },
 ];
 
-const state = { episodes: [], episode: null, selection: null, demonstrating: false, socket: null };
+const state = { episodes: [], episode: null, selection: null, demonstrating: false, socket: null,
+                operators: {} };
 const $ = (id) => document.getElementById(id);
 
 function numberOrText(text) {
@@ -77,6 +79,7 @@ function update(live) {
     select(selected.id); // it ended: draw it whole
   }
   state.episodes = live.episodes;
+  state.operators = live.operators || {};
   renderEpisodes();
 }
 
@@ -312,7 +315,11 @@ function addRange(start = "", end = "", label = "bad") {
   row.innerHTML = `<td><input class="start" value="${start}"></td><td><input class="end" value="${end}"></td>` +
     `<td><select class="label"><option value="bad">bad</option><option value="good">good</option>` +
     `<option value="grade">grade</option></select></td>` +
-    `<td><input class="g"></td><td><button class="remove">remove</button></td>`;
+    `<td><input class="g"></td><td><select class="operator"><option value="">none</option>` +
+    Object.entries(state.operators).map(([name, max]) =>
+      `<option value="${name}" title="strength in (0, ${max}]">${name}</option>`).join("") +
+    `</select></td><td><input class="strength" size="4"></td>` +
+    `<td><button class="remove">remove</button></td>`;
   const select = row.querySelector(".label"), g = row.querySelector(".g");
   select.value = label;
   const sync = () => {
