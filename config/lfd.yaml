@@ -198,6 +198,10 @@ auto_critic:
     # flagged ranges (flagged).
     operators: []
     operator_over: execution
+    # With operators: advise an execution it is satisfied with too, when an operator over the
+    # whole of it is predicted to intercept this fraction of its duration sooner (the paper's
+    # teacher critiqued successes for efficiency, section 6.4); 0, never.
+    advise_successes: 0.0
     # Approve an execution it is satisfied with after a critique into the learner's memory.
     approve: false
 

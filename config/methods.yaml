@@ -43,11 +43,14 @@ advice:
     under which its prediction of the repeat intercepts soonest, over the whole execution; the
     learner gives each datapoint whose action was executed there the operator (its action
     offset by it from then on, operator_update credit); a repeat that then intercepts satisfies
-    the critic. Flags without an operator that works go to Eq. 3.
+    the critic. Flags without an operator that works go to Eq. 3. A success is advised too when
+    an operator is predicted to make it 15 % shorter (the paper's teacher critiqued for
+    efficiency); in the lab, on seeds 1-5, 0.8 points of I_test over never doing so.
   overrides:
     learner: {actions: command, omega_model: local_linear, omega_neighbours: 30,
               v_inputs: [phi, d], operator_update: credit}
-    auto_critic: {operators: ["lead_more:1", "lead_more:2", "lead_more:3"], operator_over: execution}
+    auto_critic: {operators: ["lead_more:1", "lead_more:2", "lead_more:3"], operator_over: execution,
+                  advise_successes: 0.15}
 advice_executed:
   about: >-
     Advice operators as A-OPI takes them (Argall et al. 2008): the local_linear learner executes

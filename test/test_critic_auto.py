@@ -4,6 +4,7 @@ driven by scripted commands."""
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from dataclasses import replace
 
 import numpy as np
@@ -20,7 +21,10 @@ from lfd_critic.auto_critic import (
     last_reachable,
     reachable,
 )
+from lfd_critic.episode import EpisodeRecord
+from lfd_critic.ranges import CritiqueRange
 from lfd_learner.command import Command
+from lfd_learner.operators import Advice
 from lfd_sim.world import InitialCondition, Outcome
 
 CONFIG = AutoCriticConfig()
@@ -164,3 +168,83 @@ def test_the_configuration_is_checked_and_read_from_parameters() -> None:
     with pytest.raises(ValueError, match="loop_turn"):
         AutoCriticConfig(loop_turn=math.nan)
     assert AutoCriticConfig(lead_steps=0).lead_steps == 0
+
+
+class ScriptedPrediction:
+    """The repeat's outcome and duration under each operator, as a table; records what it was
+    asked."""
+
+    def __init__(self, table: dict[str, tuple[Outcome, float]]) -> None:
+        self.table = table
+        self.asked: list[tuple[CritiqueRange, ...]] = []
+
+    def __call__(self, record: EpisodeRecord, ranges: Sequence[CritiqueRange]) -> tuple[Outcome, float]:
+        self.asked.append(tuple(ranges))
+        advice = ranges[0].advice
+        return self.table[str(advice)] if advice is not None else (Outcome.TIMEOUT, 9.0)
+
+
+OPERATORS = ("lead_more:1", "lead_more:2", "lead_more:3")
+
+
+def advising_critic(table: dict[str, tuple[Outcome, float]],
+                    **config: object) -> tuple[AutoCritic, ScriptedPrediction]:
+    predict = ScriptedPrediction(table)
+    return AutoCritic(AutoCriticConfig(operators=OPERATORS, **config), WORLD, predict), predict  # type: ignore[arg-type]
+
+
+def stalled_success() -> EpisodeRecord:
+    return simulate(InitialCondition(2.5, 0.0, 0.0, 0.0), drive(0.0, 0.0, 20) + drive(2.0, 0.0, 150))
+
+
+def test_advice_attaches_the_operator_predicted_to_intercept_soonest() -> None:
+    record = stalled_success()
+    plain = CRITIC.assess(record)
+    table = {"lead_more:1": (Outcome.SUCCESS, 1.9), "lead_more:2": (Outcome.SUCCESS, 1.6),
+             "lead_more:3": (Outcome.OUT_OF_BOUNDS, 1.0)}
+    critic, predict = advising_critic(table)
+    assessment = critic.assess(record)
+    assert len(predict.asked) == 3 and not assessment.satisfied
+    assert assessment.ranges == (CritiqueRange(0.0, record.duration, 0.0, Advice.parse("lead_more:2")),)
+    assert assessment.reason == f"{plain.reason}; lead_more:2 predicted to intercept in 1.60 s"
+    flagged, _ = advising_critic(table, operator_over="flagged")
+    assert flagged.assess(record).ranges == tuple(replace(r, advice=Advice.parse("lead_more:2"))
+                                                  for r in plain.ranges)
+    nothing_works, _ = advising_critic({name: (Outcome.TIMEOUT, 9.0) for name in OPERATORS})
+    assert nothing_works.assess(record) == plain  # Eq. 3 alone
+
+
+def test_an_advised_repeat_that_intercepts_satisfies_without_a_prediction() -> None:
+    critic, predict = advising_critic({})
+    assessment = critic.assess(stalled_success(), advised=True)
+    assert assessment.satisfied and assessment.reason.startswith("the advice was taken")
+    assert predict.asked == []
+
+
+@pytest.mark.parametrize(("predicted", "advised"), [(0.8, True), (0.9, False)])
+def test_a_success_is_advised_only_when_an_operator_makes_it_sooner_by_advise_successes(
+        predicted: float, advised: bool) -> None:
+    """A clean interception in 1.20 s, advise_successes 0.15: a predicted 0.96 s (20 % sooner)
+    is advice over the whole execution, a predicted 1.08 s (10 %) is not."""
+    record = simulate(InitialCondition(2.5, 0.0, -0.5, 0.0), drive(2.0, 0.0, 150))
+    table = {name: (Outcome.SUCCESS, predicted * record.duration) for name in OPERATORS}
+    critic, predict = advising_critic(table, advise_successes=0.15)
+    assessment = critic.assess(record)
+    assert assessment.satisfied is not advised and len(predict.asked) == 3
+    if advised:
+        assert assessment.ranges == (CritiqueRange(0.0, record.duration, 0.0, Advice.parse("lead_more:1")),)
+        assert "intercepted in 1.20 s" in assessment.reason
+        assert "predicted to intercept in 0.96 s" in assessment.reason
+    unasked, predict = advising_critic(table)  # advise_successes 0: successes are not advised
+    assert unasked.assess(record).satisfied and predict.asked == []
+
+
+@pytest.mark.parametrize(("config", "message"), [
+    ({"advise_successes": 1.0}, "advise_successes must be below 1"),
+    ({"advise_successes": -0.1}, "advise_successes must be finite and >= 0"),
+    ({"operators": ("lead_harder:1",)}, "unknown operator 'lead_harder'"),
+    ({"operator_over": "chunk"}, "operator_over must be execution or flagged"),
+])
+def test_bad_advice_settings_are_refused(config: dict[str, object], message: str) -> None:
+    with pytest.raises(ValueError, match=message):
+        AutoCriticConfig(**config)  # type: ignore[arg-type]

@@ -34,7 +34,10 @@ own memory and policy in the pure World: it knows the world's exact dynamics, th
 and the learner, which a person watching does not) and attaches the one under which the repeat
 intercepts soonest, over the whole execution or over the flagged ranges; with none that
 intercepts, the ranges go without an operator (Eq. 3). A repeat that followed advice and
-intercepts satisfies it: the advice was taken.
+intercepts satisfies it: the advice was taken. With advise_successes > 0 it also advises an
+execution it is satisfied with when, under an operator over the whole execution, the repeat is
+predicted to intercept that fraction sooner (the paper's teacher critiqued successes for their
+efficiency too, section 6.4).
 
 Verdict:
     satisfied  the robot intercepted the ball and no rule found anything (success and efficient)
@@ -88,6 +91,9 @@ class AutoCriticConfig:
     # ranges ("flagged"); a repeat that followed advice and intercepts satisfies it.
     operators: tuple[str, ...] = ()
     operator_over: str = "execution"
+    # Advise a satisfying execution too when an operator is predicted to make it this fraction
+    # shorter; 0: never.
+    advise_successes: float = 0.0
     # Approve (origin approved) an execution it is satisfied with that followed a critique.
     approve: bool = False
 
@@ -96,10 +102,14 @@ class AutoCriticConfig:
             value = getattr(self, f.name)
             if not isinstance(value, (int, float)) or isinstance(value, bool):
                 continue
-            in_range = value >= 0 if f.name == "lead_steps" else value > 0
+            zero_allowed = f.name in ("lead_steps", "advise_successes")
+            in_range = value >= 0 if zero_allowed else value > 0
             if not (math.isfinite(value) and in_range):
                 raise ValueError(f"auto critic parameter {f.name} must be finite and "
-                                 f"{'>= 0' if f.name == 'lead_steps' else '> 0'}, got {value!r}")
+                                 f"{'>= 0' if zero_allowed else '> 0'}, got {value!r}")
+        if self.advise_successes >= 1:
+            raise ValueError(f"auto critic parameter advise_successes must be below 1 (a fraction of "
+                             f"the execution's duration), got {self.advise_successes!r}")
         if self.operator_over not in ("execution", "flagged"):
             raise ValueError(f"auto critic parameter operator_over must be execution or flagged, "
                              f"got {self.operator_over!r}")
@@ -335,28 +345,40 @@ class AutoCritic:
             return Assessment(True, False, (), f"the advice was taken: intercepted in "
                                                f"{record.duration:.2f} s")
         assessment = self._judge(record)
-        if assessment.satisfied or assessment.give_up or not self.config.operators:
+        if assessment.give_up or not self.config.operators:
             return assessment
-        return self._advise(record, assessment)
+        if not assessment.satisfied:
+            best = self._best_advice(record, assessment.ranges, math.inf)
+            if best is None:
+                return assessment
+            return replace(assessment, ranges=best[1], reason=f"{assessment.reason}; {best[2]} "
+                           f"predicted to intercept in {best[0]:.2f} s")
+        if advised or not self.config.advise_successes:
+            return assessment
+        sooner = (1.0 - self.config.advise_successes) * record.duration
+        best = self._best_advice(record, (CritiqueRange(0.0, record.duration, 0.0),), sooner)
+        if best is None:
+            return assessment
+        return Assessment(False, False, best[1], f"{assessment.reason}; {best[2]} predicted to "
+                          f"intercept in {best[0]:.2f} s")
 
-    def _advise(self, record: EpisodeRecord, assessment: Assessment) -> Assessment:
-        """The assessment with the operator under which the predicted repeat intercepts soonest;
-        as it was when none does."""
+    def _best_advice(self, record: EpisodeRecord, ranges: tuple[CritiqueRange, ...],
+                     within: float) -> tuple[float, tuple[CritiqueRange, ...], Advice] | None:
+        """The operator under which the predicted repeat intercepts soonest and before `within`
+        s, with the ranges it goes on: the whole execution or the given ranges (operator_over);
+        None if none does."""
         if self.predict is None:
             raise ValueError("the automated critic needs a prediction of the repeat to choose operators")
         best: tuple[float, tuple[CritiqueRange, ...], Advice] | None = None
         for advice in self.config.advice():
             if self.config.operator_over == "execution":
-                ranges: tuple[CritiqueRange, ...] = (CritiqueRange(0.0, record.duration, 0.0, advice),)
+                advised: tuple[CritiqueRange, ...] = (CritiqueRange(0.0, record.duration, 0.0, advice),)
             else:
-                ranges = tuple(replace(r, advice=advice) for r in assessment.ranges)
-            outcome, duration = self.predict(record, ranges)
-            if outcome is Outcome.SUCCESS and (best is None or duration < best[0]):
-                best = (duration, ranges, advice)
-        if best is None:
-            return assessment
-        return replace(assessment, ranges=best[1], reason=f"{assessment.reason}; {best[2]} predicted "
-                       f"to intercept in {best[0]:.2f} s")
+                advised = tuple(replace(r, advice=advice) for r in ranges)
+            outcome, duration = self.predict(record, advised)
+            if outcome is Outcome.SUCCESS and duration < within and (best is None or duration < best[0]):
+                best = (duration, advised, advice)
+        return best
 
     def _judge(self, record: EpisodeRecord) -> Assessment:
         if record.outcome in (Outcome.NONE, Outcome.ABORTED):
