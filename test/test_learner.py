@@ -130,7 +130,7 @@ def test_an_approved_execution_enters_the_memory_once() -> None:
     (lambda learner: learner.critique(99, [0], [0.0]), "not one this learner drove"),
     (lambda learner: learner.critique(7, [0], [1.0], [Advice.of("faster", 0.5)]), "on a step labelled good"),
     (lambda learner: learner.critique(7, [0, 1], [0.0, 0.0], [Advice.of("faster", 0.5)]),
-     "2 steps, 2 labels and 1 operators"),
+     "2 steps but 1 operators"),
     (lambda learner: learner.critique(7, [42], [0.0], [Advice.of("faster", 0.5)]), "no step 42"),
 ])
 def test_refused_requests_leave_the_memory_unchanged(request_, message: str) -> None:

@@ -24,7 +24,7 @@ import numpy as np
 import pytest
 from geometry_msgs.msg import PoseStamped, Twist, TwistStamped
 from lfd_experiment.graph import NodeProcess, node_process, ros_arguments, wait_for_endpoints
-from lfd_learner.command import STOP, Command, Limits
+from lfd_learner.command import STOP, Command, Limits, limit_command
 from lfd_learner.controller import Controller, NonFiniteObservation, Step
 from lfd_learner.critique_update import CritiquedStep, critique_update
 from lfd_learner.demonstration import DemonstrationRecorder
@@ -352,9 +352,13 @@ def test_a_demonstration_through_the_simulator_becomes_the_memory_file(
             inputs = pair(odometry_from_msg(odometry[stamp]), ball_from_msg(balls[stamp]))
             observed.append(tracker.observe(inputs.robot, inputs.ball_x, inputs.ball_y))
         np.testing.assert_array_equal(memory.observations[rows], observed)
-        replayed = np.cumsum(memory.actions[rows], axis=0)
-        sent = np.array([[teacher[s].omega, teacher[s].v] for s in stamps])
-        np.testing.assert_allclose(replayed, sent, rtol=0, atol=1e-9)
+        sent = [teacher[s] for s in stamps]
+        np.testing.assert_array_equal(memory.commands[rows], [[c.omega, c.v] for c in sent])
+        limited, previous = [], STOP  # the teacher sends its wanted command; the base limits it
+        for command in sent:
+            previous = limit_command(command, previous, LIMITS, DT)
+            limited.append([previous.omega, previous.v])
+        np.testing.assert_allclose(np.cumsum(memory.actions[rows], axis=0), limited, rtol=0, atol=1e-9)
     np.testing.assert_array_equal(memory.m, np.ones((total, 2)))
 
 

@@ -208,9 +208,11 @@ class Learner:
             CritiqueError: the request cannot be applied; nothing changed.
         """
         trace = self._ended_trace(episode_id)
+        if len(steps) != len(labels):
+            raise CritiqueError(f"{len(steps)} steps but {len(labels)} labels")
         advice = list(advice) if advice is not None else [None] * len(steps)
-        if not len(steps) == len(labels) == len(advice):
-            raise CritiqueError(f"{len(steps)} steps, {len(labels)} labels and {len(advice)} operators")
+        if len(advice) != len(steps):
+            raise CritiqueError(f"{len(steps)} steps but {len(advice)} operators")
         if len(set(steps)) != len(steps):
             raise CritiqueError("a step is labelled more than once")
         by_index = trace.critiquable()
