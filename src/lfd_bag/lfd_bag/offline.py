@@ -212,7 +212,7 @@ class Bag:
         if recording.has("lfd/episode", remap) or marked:
             segments = [marked_segment(e, steps) if isinstance(e, RecordedDemonstration)
                         else episode_segment(e, steps, marked)
-                        for e in recording.events if not isinstance(e, RecordedCritique)]
+                        for e in recording.events if isinstance(e, (RecordedEpisode, RecordedDemonstration))]
             return cls(recording, segments)
         if bounded and gap is None:
             raise OfflineError(

@@ -14,8 +14,9 @@ import sys
 from collections.abc import Sequence
 from pathlib import Path
 
+import numpy as np
 from lfd_learner.atomic_file import write_atomically
-from lfd_learner.memory import LOOKUPS, Memory
+from lfd_learner.memory import LOOKUPS, ORIGINS, Memory
 from lfd_learner.memory_file import MemoryFileError, load_memory, save_memory
 
 from lfd_bag.bag_contents import TOPICS, OfflineError, Sync, parse_remaps
@@ -123,9 +124,11 @@ def main(argv: Sequence[str] | None = None) -> int:
     memory: Memory = built.memory
     ids = ", ".join(str(trajectory) for trajectory, _ in built.demonstrations)
     critiques = f" and {built.critiques} critiques" if args.command == "rebuild" else ""
+    counts = np.bincount(memory.origin, minlength=len(ORIGINS))
+    origins = ", ".join(f"{n} {name}" for name, n in zip(ORIGINS, counts, strict=True) if n)
     print(f"wrote {args.output}: {len(memory)} datapoints ({memory.lookup} lookup, revision "
           f"{memory.revision}) from {len(built.demonstrations)} demonstrations{critiques}; "
-          f"trajectory ids {ids}")
+          f"trajectory ids {ids}; by origin {origins or 'none'}")
     return 0
 
 
