@@ -4,7 +4,17 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from lfd_learner.memory import ACTION_NAMES, LOOKUPS, OMEGA, Memory, Trajectory, V
+from lfd_learner.memory import (
+    ACTION_NAMES,
+    APPROVED,
+    DEMONSTRATION,
+    LOOKUPS,
+    OMEGA,
+    OPERATOR,
+    Memory,
+    Trajectory,
+    V,
+)
 from lfd_learner.observations import OBSERVATION_NAMES
 
 
@@ -119,3 +129,17 @@ def test_trajectories_must_pair_each_observation_with_an_action() -> None:
         Trajectory(np.zeros((3, 5)), np.zeros((3, 2)))
     with pytest.raises(ValueError, match=r"\(3, 2\)"):
         Trajectory(np.zeros((3, 6)), np.zeros((2, 2)))
+
+
+def test_without_drops_the_datapoints_of_the_origins_and_keeps_the_rest_as_they_were() -> None:
+    memory = Memory.from_demonstrations([(1, trajectory(2, 1))])
+    memory = memory.with_demonstration(5, trajectory(3, 2), APPROVED)
+    memory = memory.with_demonstration(6, trajectory(1, 3), OPERATOR)
+    memory = memory.with_update(m=np.arange(12.0).reshape(6, 2) + 1, advice=np.eye(6, memory.advice.shape[1]))
+    kept = memory.without([APPROVED])
+    assert kept.trajectory.tolist() == [1, 1, 6] and kept.origin.tolist() == [DEMONSTRATION] * 2 + [OPERATOR]
+    rows = [0, 1, 5]
+    for name in ("observations", "actions", "commands", "step", "m", "advice"):
+        np.testing.assert_array_equal(getattr(kept, name), getattr(memory, name)[rows], err_msg=name)
+    assert kept.revision == memory.revision
+    assert len(memory.without([APPROVED, OPERATOR])) == 2 and len(memory.without([])) == 6

@@ -13,8 +13,8 @@ from lfd_bag.offline_cli import main
 from lfd_experiment.graph import executable_path
 from lfd_learner.command import Command
 from lfd_learner.controller import Step
-from lfd_learner.memory import Memory
-from lfd_learner.memory_file import save_memory
+from lfd_learner.memory import APPROVED, Memory, Trajectory
+from lfd_learner.memory_file import memory_bytes, save_memory
 from offline_bags import DT_NS, TestBag, commands, states
 
 from lfd_msgs.msg import EpisodeEvent
@@ -197,3 +197,20 @@ def test_the_executable_exits_non_zero(tmp_path: Path) -> None:
     assert "the following arguments are required: -o/--output" in result.stderr
     result = subprocess.run([*command, "--help"], capture_output=True, text=True, timeout=60, check=False)
     assert result.returncode == 0 and "rebuild" in result.stdout and "evaluate" in result.stdout
+
+
+def test_drop_writes_the_memory_without_the_origins(tmp_path: Path,
+                                                    capsys: pytest.CaptureFixture[str]) -> None:
+    rng = np.random.default_rng(1)
+    demonstration, execution = (Trajectory(rng.normal(size=(k, 6)), rng.normal(size=(k, 2))) for k in (3, 2))
+    memory = Memory.from_demonstrations([(1, demonstration)]).with_demonstration(2, execution, APPROVED)
+    save_memory(memory, tmp_path / "memory.npz")
+    output = tmp_path / "demonstrations.npz"
+    assert main(["drop", str(tmp_path / "memory.npz"), "--origin", "approved", "-o", str(output)]) == 0
+    assert "3 datapoints; by origin 3 demonstration" in capsys.readouterr().out
+    assert output.read_bytes() == memory_bytes(memory.without([APPROVED]))
+    with pytest.raises(SystemExit):
+        main(["drop", str(tmp_path / "memory.npz"), "--origin", "taught", "-o", str(output)])
+    assert "invalid choice: 'taught'" in capsys.readouterr().err
+    assert main(["drop", str(tmp_path / "missing.npz"), "--origin", "approved", "-o", str(output)]) == 1
+    assert capsys.readouterr().err.startswith("offline drop: error:")

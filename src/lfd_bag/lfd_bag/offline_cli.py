@@ -31,6 +31,7 @@ Offline use of recorded bags (lfd_bag recorder or `ros2 bag record`), with no gr
   memory    build a memory M = G(TR) from the demonstrations in bags
   rebuild   rebuild the learner's memory exactly from its demonstrations and critiques
   evaluate  compare, step by step, what a memory's policy would have chosen with what was sent
+  drop      a memory file without the datapoints of some origins (approved, operator, ...)
 
 Run `offline <command> --help` for the options of each."""
 
@@ -93,6 +94,16 @@ def _parser() -> argparse.ArgumentParser:
                             help=f"the CSV to write, columns {', '.join(CSV_COLUMNS)}")
     evaluation.add_argument("--phases", nargs="+", default=[], metavar="PHASE",
                             help="evaluate only episodes of these phases (default: all)")
+    drop = commands.add_parser(
+        "drop", help="drop the datapoints of some origins from a memory file",
+        description="Write a memory file without the datapoints of the origins given (each "
+                    "datapoint's origin is in the file: demonstration, approved execution, or "
+                    "synthesised by an operator); the others keep their m and advice.")
+    drop.add_argument("memory", type=Path, metavar="MEMORY", help="the memory file to read")
+    drop.add_argument("--origin", nargs="+", choices=ORIGINS, required=True,
+                      help="the origins to drop")
+    drop.add_argument("-o", "--output", type=Path, required=True, metavar="FILE",
+                      help="the memory file to write (atomically)")
     for command in (memory, evaluation):  # a rebuild reads only bags with lfd/episode
         command.add_argument("--gap", type=float, metavar="SECONDS",
                              help="for bags without lfd/episode: split the steps into runs "
@@ -104,6 +115,11 @@ def _parser() -> argparse.ArgumentParser:
 def main(argv: Sequence[str] | None = None) -> int:
     args = _parser().parse_args(argv)
     try:
+        if args.command == "drop":
+            kept = load_memory(args.memory).without([ORIGINS.index(o) for o in args.origin])
+            save_memory(kept, args.output)
+            print(f"wrote {args.output}: {len(kept)} datapoints; by origin {by_origin(kept)}")
+            return 0
         settings = read_settings(args.params, args.node, args.lookup)
         options = {"remap": parse_remaps(args.remap), "sync": args.input_sync, "warn": _warn}
         if args.command == "evaluate":
@@ -124,12 +140,15 @@ def main(argv: Sequence[str] | None = None) -> int:
     memory: Memory = built.memory
     ids = ", ".join(str(trajectory) for trajectory, _ in built.demonstrations)
     critiques = f" and {built.critiques} critiques" if args.command == "rebuild" else ""
-    counts = np.bincount(memory.origin, minlength=len(ORIGINS))
-    origins = ", ".join(f"{n} {name}" for name, n in zip(ORIGINS, counts, strict=True) if n)
     print(f"wrote {args.output}: {len(memory)} datapoints ({memory.lookup} lookup, revision "
           f"{memory.revision}) from {len(built.demonstrations)} demonstrations{critiques}; "
-          f"trajectory ids {ids}; by origin {origins or 'none'}")
+          f"trajectory ids {ids}; by origin {by_origin(memory)}")
     return 0
+
+
+def by_origin(memory: Memory) -> str:
+    counts = np.bincount(memory.origin, minlength=len(ORIGINS))
+    return ", ".join(f"{n} {name}" for name, n in zip(ORIGINS, counts, strict=True) if n) or "none"
 
 
 def _warn(message: str) -> None:

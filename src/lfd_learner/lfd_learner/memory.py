@@ -200,6 +200,14 @@ class Memory:
         """M with new scaling factors after one more critique (Eq. 3)."""
         return self.with_update(m=m)
 
+    def without(self, origins: Sequence[int]) -> Memory:
+        """M without the datapoints of these origins (ORIGINS indices); the rest as they are,
+        m and advice included, at the same revision."""
+        keep = ~np.isin(self.origin, list(origins))
+        return Memory(self.lookup, self.observations[keep], self.actions[keep], self.trajectory[keep],
+                      self.step[keep], self.m[keep], self.revision, self.commands[keep],
+                      self.origin[keep], self.advice[keep])
+
     def previous(self) -> np.ndarray:
         """For each datapoint, the index of the one before it in its trajectory; -1 at a
         trajectory's first step."""
