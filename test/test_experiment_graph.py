@@ -98,3 +98,17 @@ def test_ctrl_c_stops_the_run_cleanly_and_keeps_what_was_done(tmp_path: Path) ->
     assert len([m for m in bag if m.message.event == 1]) >= len(done)
     assert leftover == "", f"nodes of the run still running: {leftover}"
     assert os.path.exists(tmp_path / "cut" / "memory.npz")
+
+
+def test_side_by_side_puts_runs_in_columns_beside_the_papers(runs: tuple[Path, Path], tmp_path: Path) -> None:
+    ros, headless = runs
+    output = tmp_path / "side_by_side.md"
+    result = subprocess.run(experiment("side-by-side", str(ros), str(headless), "-o", str(output)), cwd=REPO,
+                            capture_output=True, text=True, timeout=120)
+    assert result.returncode == 0, result.stderr
+    assert output.read_text() == result.stdout
+    rows = {line.split(" | ")[0].strip("| "): line.strip("| ").split(" | ")[1:]
+            for line in result.stdout.splitlines()[2:]}
+    assert rows["method"] == ["paper", "paper", "paper"] and rows["mode"] == ["ros", "headless", ""]
+    final = json.loads((ros / "report.json").read_text())["results"]["sets"]["test"]["success"]["final"]
+    assert rows["I_test: success final"] == [f"{final:.2f} %"] * 2 + ["70.00 %"]

@@ -15,6 +15,8 @@
         and round order), on the same pool: sweep.json and sweep.md.
     experiment report RUN [--bag BAG]
         The figures again, from the run's episodes.jsonl or from the episode events in a bag.
+    experiment side-by-side RUN RUN ... [-o FILE]
+        Runs' headline figures in columns (Tables 2, 3 and 5), with the paper's, as Markdown.
 
 A bad method, teacher, --jobs or scheduler is refused with one line before any run starts.
 Ctrl-C stops a run between episodes and keeps what was done (episodes.jsonl, the bag).
@@ -46,6 +48,7 @@ from lfd_experiment.methods import Configuration, ConfigurationError, configurat
 from lfd_experiment.metrics import EpisodeSummary, summarize
 from lfd_experiment.pool import Pool, PoolError
 from lfd_experiment.protocol import ProtocolConfig
+from lfd_experiment.report import side_by_side
 from lfd_experiment.run import RunResult, RunSpec, oracle_task, run_once, run_parameters, run_task
 from lfd_experiment.run_directory import new_run_directory, read_episode_log
 from lfd_msgs.msg import EpisodeEvent
@@ -252,6 +255,20 @@ def command_report(args: argparse.Namespace) -> int:
     return 0
 
 
+def command_side_by_side(args: argparse.Namespace) -> int:
+    reports = []
+    for run in args.runs_shown:
+        try:
+            reports.append(json.loads((run / "report.json").read_text()))
+        except (OSError, ValueError) as error:
+            raise ConfigurationError(f"{run}: no readable report.json ({error})") from None
+    text = side_by_side(reports)
+    if args.output:
+        write_atomically(args.output, text)
+    print(text, end="")
+    return 0
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     # A shell starts background jobs with SIGINT ignored, and Python leaves it so: Ctrl-C, or
     # `kill -INT`, must stop a run wherever it was started.
@@ -292,6 +309,10 @@ def main(argv: Sequence[str] | None = None) -> int:
     report.add_argument("run", type=Path, help="the run's directory")
     report.add_argument("--bag", type=Path, help="read the episodes from this bag instead")
     report.set_defaults(handler=command_report)
+    shown = commands.add_parser("side-by-side", help="runs' figures in columns, as Markdown")
+    shown.add_argument("runs_shown", type=Path, nargs="+", metavar="RUN", help="run directories")
+    shown.add_argument("-o", "--output", type=Path, help="also write the table to this file")
+    shown.set_defaults(handler=command_side_by_side)
     args = parser.parse_args(argv)
     args.argv = argv
     try:

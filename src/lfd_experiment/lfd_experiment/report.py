@@ -6,7 +6,7 @@ from __future__ import annotations
 
 import json
 import math
-from collections.abc import Mapping, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from pathlib import Path
 
 import matplotlib
@@ -128,3 +128,29 @@ def write_report(directory: Path, results: Results, run: Mapping[str, object]) -
                                 indent=2, default=str))
     plot_learning_curve(results, directory / "learning_curve.png")
     plot_effective_critiques(results, directory / "effective_critiques.png")
+
+
+def side_by_side(reports: Sequence[Mapping]) -> str:
+    """Runs' report.json documents in columns: what each ran, and its Tables 2, 3 and 5 on
+    both sets, with the paper's in the last column."""
+    def row(title: str, value: Callable[[Mapping], object]) -> list[str]:
+        return [title] + [str(value(r)) for r in reports]
+
+    def figure(name: str, table: str, column: str, unit: str) -> list[str]:
+        return [f"{SET_TITLES[name]}: {table.replace('_', ' ')} {column.replace('_', ' ')}"] + [
+            _f(r["results"]["sets"][name][table][column], unit) for r in reports] + [
+            _f(PAPER[table][name][column], unit)]
+
+    rows = [row("method", lambda r: r["run"]["method"]) + ["paper"],
+            row("teacher", lambda r: r["run"]["teacher"]) + ["a person"],
+            row("seed", lambda r: r["run"]["seed"]) + [""],
+            row("mode", lambda r: r["run"]["mode"]) + [""]]
+    for name in SET_TITLES:
+        rows += [figure(name, "success", column, " %") for column in ("initial", "final", "teacher")]
+        rows += [figure(name, "improvement", column, " %") for column in ("over_self", "over_teacher")]
+        rows += [figure(name, "length_reduction", column, " %") for column in ("over_self", "over_teacher")]
+    rows += [row("rounds critiqued", lambda r: r["results"]["critiqued_rounds"]) + ["36"],
+             row("repeats per critiqued round", lambda r: f"{r['results']['mean_repeats']:.2f}") + ["2.61"],
+             row("memory size", lambda r: r["run"]["memory_size"]) + [""],
+             row("run", lambda r: r["run"]["name"]) + ["HRI 2007"]]
+    return _table([""] + [f"run {i + 1}" for i in range(len(reports))] + ["the paper's"], rows) + "\n"
