@@ -163,3 +163,25 @@ def test_the_paper_learner_is_the_default() -> None:
     assert settings().groups == Memory.empty().groups
     command = Learner(demonstrations(), settings()).controller.step(0, Pose2D(0, 0, 0), 1.0, 0.0).command
     assert isinstance(command, Command)
+
+
+@pytest.mark.parametrize("update", ["credit", "execute"])
+def test_advised_commands_stay_within_the_limits_of_table_1(update: str) -> None:
+    """The strongest operators of each kind on every step of an execution: what the advised
+    repeat sends never leaves Table 1's speeds or accelerations, though what it wants does."""
+    limits = Limits()
+    learner = Learner(demonstrations(), settings(**LOCAL, operator_update=update))
+    path = [(0.1 * k, 0.3 * (-1) ** k, 0.4 * k) for k in range(20)]
+    drive(learner, 7, path)
+    for advice in (Advice.of("lead_more", 5.0), Advice.of("turn_more", 1.0), Advice.of("faster", 2.0)):
+        learner.apply(learner.critique(7, list(range(20)), [0.0] * 20, [advice] * 20))
+    learner.begin_episode(8)
+    repeat = [learner.step(8, Inputs(i, Pose2D(*r), 2.0, 1.0, i)) for i, r in enumerate(path)]
+    assert max(abs(s.wanted.omega) for s in repeat) > limits.omega_max
+    previous = Command(0.0, 0.0)
+    for step in repeat:
+        c = step.command
+        assert abs(c.v) <= limits.v_max + 1e-12 and abs(c.omega) <= limits.omega_max + 1e-12
+        assert abs(c.v - previous.v) <= limits.v_dot_max * DT + 1e-12
+        assert abs(c.omega - previous.omega) <= limits.omega_dot_max * DT + 1e-12
+        previous = c
