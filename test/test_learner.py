@@ -185,3 +185,24 @@ def test_advised_commands_stay_within_the_limits_of_table_1(update: str) -> None
         assert abs(c.v - previous.v) <= limits.v_dot_max * DT + 1e-12
         assert abs(c.omega - previous.omega) <= limits.omega_dot_max * DT + 1e-12
         previous = c
+
+
+def test_an_executed_operator_is_applied_when_the_controller_is_stepped_directly() -> None:
+    """The learner node steps its Learner's controller itself (ControllerNode) and records the
+    steps: the operators are executed at the same steps as through Learner.step."""
+    def repeat(direct: bool) -> list:
+        learner = Learner(demonstrations(), settings(**LOCAL, operator_update="execute"))
+        drive(learner, 7, PATH)
+        learner.apply(learner.critique(7, [3, 4, 5], [0.0] * 3, [Advice.of("lead_more", 3.0)] * 3))
+        learner.begin_episode(8)
+        steps = []
+        for i, robot in enumerate(PATH):
+            if direct:
+                steps.append(learner.controller.step(i, Pose2D(*robot), 2.0, 1.0))
+                learner.record(8, steps[-1])
+            else:
+                steps.append(learner.step(8, Inputs(i, Pose2D(*robot), 2.0, 1.0, i)))
+        assert learner.end_episode(8, len(PATH)) is not None
+        return [s.wanted for s in steps]
+
+    assert repeat(direct=True) == repeat(direct=False)

@@ -58,18 +58,20 @@ class CritiqueResult:
 
 
 class AdvisedPolicy:
-    """A policy with operators executed at given step indices (update execute): the offset u of
-    the operator is added to the command, or u_t - u_(t-1) to a delta policy's (operators.py)."""
+    """A policy with operators executed at given step indices of the controller that steps with
+    it (update execute): the offset u of the operator is added to the command, or u_t - u_(t-1)
+    to a delta policy's (operators.py)."""
 
-    def __init__(self, policy: Policy, advice: dict[int, Advice], delta: bool, dt: float) -> None:
+    def __init__(self, policy: Policy, advice: dict[int, Advice], delta: bool, dt: float,
+                 controller: Controller) -> None:
         self.policy, self.advice, self.delta, self.dt = policy, advice, delta, dt
-        self.index = 0  # the step about to be taken
+        self.controller = controller  # whose index is the step being taken
         self._previous_offset = [0.0, 0.0]
 
     def act(self, observation: np.ndarray, previous: Command) -> Action:
         action = self.policy.act(observation, previous)
         u = [0.0, 0.0]
-        advice = self.advice.get(self.index)
+        advice = self.advice.get(self.controller.index)
         if advice is not None:
             kind = advice.operator.kind
             u[ACTION_OF_KIND[kind]] = offset(kind, advice.signed, observation, action.command.omega, self.dt)
@@ -129,8 +131,8 @@ class Learner:
         self.controller.policy = self.policy
         self._advised = None
         if self._pending and self.policy is not None:
-            advised = AdvisedPolicy(self.policy, self._pending,
-                                    self.options.actions == "delta", self.settings.dt)
+            advised = AdvisedPolicy(self.policy, self._pending, self.options.actions == "delta",
+                                    self.settings.dt, self.controller)
             self._advised = (episode_id, advised)
             self.controller.policy = advised
             self._pending = {}
@@ -140,8 +142,6 @@ class Learner:
 
     def step(self, episode_id: int, inputs: Inputs) -> Step:
         """Drive one step (see Controller.step), kept in the episode's trace."""
-        if self._advised is not None:
-            self._advised[1].index = self.controller.index
         step = self.controller.step(inputs.stamp_ns, inputs.robot, inputs.ball_x, inputs.ball_y)
         self.record(episode_id, step)
         return step
