@@ -107,8 +107,9 @@ def test_side_by_side_puts_runs_in_columns_beside_the_papers(runs: tuple[Path, P
                             capture_output=True, text=True, timeout=120)
     assert result.returncode == 0, result.stderr
     assert output.read_text() == result.stdout
-    rows = {line.split(" | ")[0].strip("| "): line.strip("| ").split(" | ")[1:]
-            for line in result.stdout.splitlines()[2:]}
+    cells = [[cell.strip() for cell in line.strip().strip("|").split("|")]
+             for line in result.stdout.splitlines()[2:]]
+    rows = {row[0]: row[1:] for row in cells}
     assert rows["method"] == ["paper", "paper", "paper"] and rows["mode"] == ["ros", "headless", ""]
     final = json.loads((ros / "report.json").read_text())["results"]["sets"]["test"]["success"]["final"]
     assert rows["I_test: success final"] == [f"{final:.2f} %"] * 2 + ["70.00 %"]
