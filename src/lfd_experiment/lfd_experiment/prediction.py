@@ -32,5 +32,5 @@ class RepeatPrediction:
         graph.learner = Learner(self._memory(), graph.learner.settings)
         graph.learner.add_trace(record.episode_id, record.decisions, record.end_ns)
         graph.critique(record, ranges)
-        repeat = graph.run_episode("critique", record.initial)
+        repeat = graph.record(graph.run_episode("critique", record.initial))
         return repeat.outcome, repeat.duration
