@@ -7,7 +7,9 @@ import math
 
 import numpy as np
 import pytest
-from lfd_learner.command import Command
+from lfd_learner.command import Command, Limits
+from lfd_learner.controller import Controller
+from lfd_learner.geometry import Pose2D
 from lfd_learner.learner import AdvisedPolicy
 from lfd_learner.memory import Memory, Trajectory
 from lfd_learner.operators import LEAD, OPERATORS, SPEED, TURN, Advice, OperatorError, advice_of, offset
@@ -73,12 +75,10 @@ def test_an_executed_operator_offsets_the_commands_over_its_steps_and_does_not_i
     policy's, before and after exactly the policy's; a delta policy gets u_t - u_(t-1), so the
     offset does not pile up over the steps."""
     base = Command(0.1 if delta else 1.0, 0.0)
-    policy = AdvisedPolicy(Constant(base, delta), {k: Advice.of("faster", 0.5) for k in (2, 3, 4)}, delta, DT)
-    previous, commands = Command(0.0, 0.0), []
-    for index in range(6):
-        policy.index = index
-        previous = policy.act(OBSERVATION, previous).command
-        commands.append(previous.v)
+    controller = Controller(None, Limits(v_max=10.0, v_dot_max=1e6), DT)  # limits that do not bind
+    controller.policy = AdvisedPolicy(Constant(base, delta), {k: Advice.of("faster", 0.5) for k in (2, 3, 4)},
+                                      delta, DT, controller)
+    commands = [controller.step(index, Pose2D(0.0, 0.0, 0.0), 1.0, 1.0).command.v for index in range(6)]
     unadvised = [0.1 * (k + 1) for k in range(6)] if delta else [1.0] * 6
     np.testing.assert_allclose(np.array(commands) - unadvised, [0, 0, 0.5, 0.5, 0.5, 0], atol=1e-12)
 
