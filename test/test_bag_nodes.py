@@ -206,6 +206,53 @@ def test_recorder_resolves_relative_names_and_warns_of_topics_that_never_appear(
     assert [m.header.stamp.sec for m in rosbags_messages(bag)[ODOM]] == list(range(20))
 
 
+def test_a_recorder_with_small_chunks_records_as_much_as_a_default_one(
+    graph: Graph, node_processes: list, tmp_path: Path
+) -> None:
+    """Issue 13: a recorder with chunk_size 4096 kept 2,350 of 22,282 messages, silently: it
+    rewrote metadata.yaml at every chunk and fell behind. 3000 Odometry at 2 kHz to both."""
+    bags = {size: tmp_path / f"bag_{size}" for size in (4096, None)}
+    for size, bag in bags.items():
+        chunk = {"chunk_size": size} if size else {}
+        logs = tmp_path / f"logs_{size}"
+        logs.mkdir()
+        start(node_processes, "recorder", logs, output=str(bag), topics=[ODOM], **chunk)
+    publisher = graph.node.create_publisher(Odometry, ODOM, RELIABLE)
+    assert graph.spin_until(lambda: publisher.get_subscription_count() == 2, 15), "no recorders"
+    time.sleep(0.5)  # both reliable matches complete
+    messages = [serialize_message(odometry(number)) for number in range(3000)]
+    started = time.perf_counter()
+    for number, data in enumerate(messages):
+        while number >= (time.perf_counter() - started) * 2000:
+            time.sleep(0.0002)
+        publisher.publish(data)
+    for bag in bags.values():
+        assert graph.spin_until(lambda bag=bag: flushed_count(bag, ODOM) == 3000, 30), (
+            f"{bag.name}: {flushed_count(bag, ODOM)} of 3000"
+        )
+
+
+def test_a_recorder_that_falls_behind_says_it_may_have_lost_messages(
+    graph: Graph, node_processes: list, tmp_path: Path
+) -> None:
+    """A queue_depth of 2 against a burst: messages are lost, and the log says so (DDS does not)."""
+    bag = tmp_path / "bag"
+    recorder = start(node_processes, "recorder", tmp_path, output=str(bag), topics=[ODOM],
+                     queue_depth=2)
+    publisher = graph.node.create_publisher(Odometry, ODOM, QoSProfile(depth=5000))
+    assert graph.spin_until(lambda: publisher.get_subscription_count() > 0, 15), "no recorder"
+    time.sleep(0.5)
+    for number in range(5000):
+        publisher.publish(serialize_message(odometry(number)))
+    assert graph.spin_until(lambda: flushed_count(bag, ODOM) > 0, 30)
+    time.sleep(1.0)
+    assert recorder.stop() == 0
+    recorded = len(rosbags_messages(bag).get(ODOM, []))
+    log = (tmp_path / "recorder.log").read_text()
+    assert recorded < 5000, "the burst did not overrun the queue: no loss to report"
+    assert "may have been lost" in log and "was full" in log, log
+
+
 def test_recorder_refuses_to_overwrite_a_bag(node_processes: list, tmp_path: Path) -> None:
     bag = tmp_path / "bag"
     bag.mkdir()

@@ -11,14 +11,16 @@ readers do with an MCAP file whose writer died, found by trying (mcap 1.6.0, ros
 - rosbags' linear scan also needs the messages in log-time order across the whole file.
 
 So the file always ends in such a provisional end: records are buffered in memory, and each
-flush writes them with a new provisional end in one ``pwrite`` over the previous one. A
-``close()`` writes the real summary (chunk indexes, statistics) instead. ``metadata.yaml`` is
-replaced atomically after each flush and lists exactly what the MCAP file holds at that moment.
+chunk is written with a new provisional end in one ``pwrite`` over the previous one. A
+``close()`` writes the real summary (chunk indexes, statistics) instead.
 
-The trade-off is the flush interval: what has not been flushed is lost on a kill, and each flush
-ends a chunk (compressed separately, indexed once). `BagWriter` flushes whenever a chunk reaches
-``chunk_size``; a recorder also calls `BagWriter.flush` on a timer so that at most that period
-is lost. A kill during the ``pwrite`` itself (microseconds per flush) can still tear the file.
+The trade-off is the flush interval: what has not been written is lost on a kill, and each
+write ends a chunk (compressed separately, indexed once). `BagWriter` writes a chunk whenever
+it reaches ``chunk_size``, and at every `BagWriter.flush`, which a recorder calls on a timer so
+that at most that period is lost. A kill during the ``pwrite`` itself (microseconds per chunk)
+can still tear the file. ``metadata.yaml`` is replaced atomically at each flush (not at each
+chunk: it costs 50 times a small chunk to write) and lists what the MCAP file held then; after
+a kill it can lag the MCAP by the chunks since, which `reindex` (``offline reindex``) puts right.
 """
 
 from __future__ import annotations
@@ -134,7 +136,7 @@ class BagWriter:
         compression: ``"none"`` (rosbag2's default) or ``"zstd"``, per chunk. rosbag2 records
             chunk compression in the MCAP file only, so metadata.yaml says no compression either
             way (its compression fields are for whole-file or per-message compression).
-        chunk_size: Message bytes per chunk; a full chunk is flushed to disk.
+        chunk_size: Message bytes per chunk; a full chunk is written to disk.
 
     Raises:
         BagError: the path exists, or the compression is unknown.
@@ -171,6 +173,7 @@ class BagWriter:
         self._schema_ids: dict[str, int] = {}
         self._chunk_bytes = 0
         self._chunk_messages = 0
+        self._metadata_behind = False  # chunks were written since metadata.yaml was
         self._start_ns: int | None = None
         self._end_ns = 0
         self._closed = False
@@ -266,7 +269,7 @@ class BagWriter:
         self._chunk_messages += 1
         self._chunk_bytes += len(data)
         if self._chunk_bytes >= self._chunk_size:
-            self.flush()
+            self._write_chunk()
 
     def flush(self) -> None:
         """Write the messages so far to disk as one chunk, then refresh metadata.yaml.
@@ -274,13 +277,21 @@ class BagWriter:
         Nothing happens if no message was written since the last flush.
         """
         self._check_open()
+        if self._write_chunk() or self._metadata_behind:
+            # A topic's channel record reaches the disk in the first chunk written after
+            # add_topic, so only now may metadata.yaml list the topics added since the last flush.
+            self._write_metadata()
+
+    def _write_chunk(self) -> bool:
+        """The messages since the last chunk to disk as one chunk (False: there were none).
+        metadata.yaml is left behind until the next flush(): writing it costs 50 times a small
+        chunk (bench/bench_recorder.py), and a recorder writing it at every chunk fell behind."""
         if not self._chunk_messages:
-            return
+            return False
         self._writer.flush()
         self._chunk_messages = self._chunk_bytes = 0
-        # A topic's channel record reaches the disk in the first chunk written after add_topic,
-        # so only now may metadata.yaml list the topics added since the last flush.
-        self._write_metadata()
+        self._metadata_behind = True
+        return True
 
     def close(self) -> None:
         """Finish the MCAP file (summary and indexes) and write the final metadata.yaml."""
@@ -339,6 +350,7 @@ class BagWriter:
     def _write_metadata(self, durable: bool = False) -> None:
         """Replace metadata.yaml atomically; durable: flushed to disk too, as close() needs."""
         text = _dump({"rosbag2_bagfile_information": self._metadata()})
+        self._metadata_behind = False
         if durable:
             write_atomically(self.path / "metadata.yaml", text)
             return

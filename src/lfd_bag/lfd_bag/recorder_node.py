@@ -10,9 +10,11 @@ Parameters:
         (no publisher) yet is warned of, once, naming the topics there are (default 5.0); the
         log at the end names those never recorded.
     discovery_period (double): Seconds between looks for new topics (default 0.2).
-    flush_period (double): Seconds between flushes to disk (default 0.5): what a SIGKILL loses.
+    flush_period (double): Seconds between flushes to disk (default 0.5): what a SIGKILL loses;
+        metadata.yaml is refreshed at each (``offline reindex`` rebuilds it after a kill).
         Both periods are of steady (wall) time, also on sim time.
-    queue_depth (int): Subscription queue depth, KEEP_LAST (default 1000).
+    queue_depth (int): Subscription queue depth, KEEP_LAST (default 1000). A queue found full
+        is logged: messages may have been lost.
     compression (string): MCAP chunk compression, ``none`` (default) or ``zstd``.
     chunk_size (int): Message bytes per MCAP chunk (default rosbag2's, 768 KiB).
 
@@ -58,21 +60,29 @@ class _TopicRecorder:
     The executor hands over one message per wake-up, which alone drops messages above about
     2 kHz; so each callback also takes what else is queued (at most one queue's worth, to let
     the other topics have their turn).
+
+    A subscription's queue (KEEP_LAST, depth) drops its oldest message when a new one arrives
+    while it is full, and neither DDS nor rclpy says so (Fast DDS raises no message-lost event
+    for it). A callback that finds a whole queue's worth waiting has found the queue full, the
+    recorder behind: that is counted in `full` and logged, as messages may have been lost.
     """
 
     def __init__(
         self,
+        node: Node,
         now_ns: Callable[[], int],
         writer: BagWriter,
         topic: str,
         msg_type: type,
         depth: int,
     ) -> None:
+        self._logger = node.get_logger()
         self._now_ns = now_ns
         self._writer = writer
         self._topic = topic
         self._msg_type = msg_type
         self._depth = depth
+        self.full = 0
         self.subscription: Subscription | None = None
 
     def __call__(self, data: bytes, info: dict[str, Any]) -> None:
@@ -84,6 +94,12 @@ class _TopicRecorder:
                 if taken is None:
                     return
                 self._write(*taken)
+        self.full += 1
+        self._logger.error(
+            f"{self._topic}: its queue (queue_depth {self._depth}) was full: the recorder fell "
+            "behind and may have lost messages",
+            throttle_duration_sec=5.0,
+        )
 
     def _write(self, data: bytes, info: dict[str, Any]) -> None:
         log_time = self._now_ns()
@@ -117,7 +133,7 @@ class Recorder(Node):
         )
 
         self._writer = BagWriter(Path(output), compression=compression, chunk_size=chunk_size)
-        self._recorded: set[str] = set()
+        self._recorded: dict[str, _TopicRecorder] = {}
         self._skipped: set[str] = set()
         # On the steady clock, not the node's: on sim time a clock that stands still (lockstep
         # between episodes, a paused or finished simulation) would stop discovery and flushes.
@@ -138,12 +154,18 @@ class Recorder(Node):
             f"wrote {self._writer.message_count} messages on {len(self._recorded)} topics "
             f"to {self._writer.path}"
         )
-        if missing := sorted(self._wanted - self._recorded):
+        for topic, callback in self._recorded.items():
+            if callback.full:
+                self.get_logger().error(
+                    f"{topic}: the queue was full {callback.full} times: messages may have been "
+                    "lost (a larger queue_depth, or less load, keeps them)"
+                )
+        if missing := sorted(self._wanted - self._recorded.keys()):
             self.get_logger().warning(f"never recorded (no publisher appeared): {', '.join(missing)}")
 
     def _warn_missing(self) -> None:
         """Each requested topic that has not appeared yet, once."""
-        missing = sorted(self._wanted - self._recorded - self._skipped - self._warned)
+        missing = sorted(self._wanted - self._recorded.keys() - self._skipped - self._warned)
         if not missing:
             return
         there = sorted(t for t, _ in self.get_topic_names_and_types() if not topic_or_service_is_hidden(t))
@@ -188,10 +210,10 @@ class Recorder(Node):
         self._writer.add_topic(
             topic, type_name, [bag_profile(p.qos_profile) for p in publishers], topic_hash
         )
-        callback = _TopicRecorder(self._now_ns, self._writer, topic, msg_type, self._depth)
+        callback = _TopicRecorder(self, self._now_ns, self._writer, topic, msg_type, self._depth)
         qos = subscription_qos(publishers, self._depth)
         callback.subscription = self.create_subscription(msg_type, topic, callback, qos, raw=True)
-        self._recorded.add(topic)
+        self._recorded[topic] = callback
         self.get_logger().info(
             f"recording {topic} ({type_name}, {qos.reliability.name}, {qos.durability.name})"
         )
