@@ -25,6 +25,7 @@ from builtin_interfaces.msg import Time
 from geometry_msgs.msg import Twist
 from lfd_bag.bag_reader import BagReadError, read_messages, read_raw, read_topics
 from lfd_bag.bag_writer import BagError, BagWriter
+from lfd_bag.offline_cli import main as offline_main
 from lfd_bag.schema import (
     INFINITE_NS,
     Durability,
@@ -421,6 +422,64 @@ os.kill(os.getpid(), signal.SIGKILL)
         ]
         == 12
     )
+
+
+_LAGGING_WRITER = """
+import os, signal, sys
+from pathlib import Path
+from nav_msgs.msg import Odometry
+from rclpy.serialization import serialize_message
+from lfd_bag.bag_writer import BagWriter
+from lfd_bag.schema import QosProfile
+writer = BagWriter(Path(sys.argv[1]), chunk_size=2000)
+writer.add_topic("/odom", "nav_msgs/msg/Odometry", [QosProfile()])
+for i in range(60):
+    if i == 20:
+        writer.add_topic("/late", "nav_msgs/msg/Odometry", [QosProfile()])
+    odometry = Odometry()
+    odometry.header.stamp.sec = i
+    writer.write("/late" if i >= 20 and i % 2 else "/odom", serialize_message(odometry), 1000 + i, i)
+    if i == 11:
+        writer.flush()
+if sys.argv[2] == "kill":
+    os.kill(os.getpid(), signal.SIGKILL)
+writer.close()
+"""
+
+
+def test_reindex_rebuilds_the_metadata_a_killed_recorder_left_behind(tmp_path: Path) -> None:
+    """Issue 13: after a kill, metadata.yaml listed fewer messages than the MCAP held (848 of
+    854, once 0 of 49), and rosbags reads the topics it lists. Chunks written after the last
+    flush, and a topic added since, are in the MCAP, not in metadata.yaml, until `offline
+    reindex`."""
+    killed, closed = tmp_path / "killed", tmp_path / "closed"
+    for path, end in ((killed, "kill"), (closed, "close")):
+        subprocess.run([sys.executable, "-c", _LAGGING_WRITER, str(path), end], check=False,
+                       timeout=30)
+
+    def rosbags_stamps(path: Path) -> list[int]:
+        with AnyReader([path]) as reader:
+            return sorted(reader.deserialize(data, c.msgtype).header.stamp.sec
+                          for c, _, data in reader.messages())
+
+    def metadata(path: Path) -> dict:
+        return yaml.safe_load((path / "metadata.yaml").read_text())["rosbag2_bagfile_information"]
+
+    in_mcap = [m.message.header.stamp.sec for m in read_messages(killed / "killed_0.mcap")]
+    assert len(in_mcap) > 12 and metadata(killed)["message_count"] == 12
+    odom = [i for i in in_mcap if i < 20 or i % 2 == 0]
+    assert rosbags_stamps(killed) == odom  # rosbags reads the topics metadata.yaml lists
+    assert offline_main(["reindex", str(killed)]) == 0
+    assert rosbags_stamps(killed) == sorted(in_mcap)
+    reindexed = metadata(killed)
+    assert reindexed["message_count"] == len(in_mcap)
+    assert [t["topic_metadata"]["name"] for t in reindexed["topics_with_message_count"]] == [
+        "/odom", "/late"]
+    # Of a bag closed after all 60 messages, reindexing gives the metadata its writer wrote.
+    written = metadata(closed)
+    assert offline_main(["reindex", str(closed)]) == 0
+    assert metadata(closed) == written
+    assert offline_main(["reindex", str(tmp_path / "none")]) == 1
 
 
 def test_a_fresh_bag_is_already_readable(tmp_path: Path) -> None:

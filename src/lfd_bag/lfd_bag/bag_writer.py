@@ -40,6 +40,7 @@ from mcap.data_stream import RecordBuilder
 from mcap.records import DataEnd, Footer
 from mcap.writer import CompressionType, Writer
 
+from lfd_bag.bag_reader import read_raw, read_topics
 from lfd_bag.errors import LfdBagError
 from lfd_bag.schema import QosProfile, message_definition, qos_profiles_to_yaml, split_type_name
 from lfd_bag.schema import type_hash as installed_type_hash
@@ -126,6 +127,58 @@ class _Topic:
     message_count: int = 0
 
 
+@dataclass
+class _Span:
+    """The log times and number of messages of a file or bag."""
+
+    start_ns: int | None = None
+    end_ns: int = 0
+    message_count: int = 0
+
+    def add(self, log_time_ns: int) -> None:
+        self.start_ns = log_time_ns if self.start_ns is None else min(self.start_ns, log_time_ns)
+        self.end_ns = max(self.end_ns, log_time_ns)
+        self.message_count += 1
+
+    def times(self) -> dict[str, Any]:
+        start_ns = self.start_ns if self.start_ns is not None else 0
+        return {"starting_time": {"nanoseconds_since_epoch": start_ns},
+                "duration": {"nanoseconds": self.end_ns - start_ns}}
+
+
+def _metadata(topics: list[_Topic], files: dict[str, _Span]) -> dict[str, Any]:
+    """The rosbag2 BagMetadata (version 9) of a bag of these files (by name) and topics."""
+    whole = _Span(min((f.start_ns for f in files.values() if f.start_ns is not None), default=None),
+                  max((f.end_ns for f in files.values()), default=0),
+                  sum(f.message_count for f in files.values()))
+    return {
+        "version": METADATA_VERSION,
+        "storage_identifier": "mcap",
+        **{key: whole.times()[key] for key in ("duration", "starting_time")},
+        "message_count": whole.message_count,
+        "topics_with_message_count": [
+            {
+                "topic_metadata": {
+                    "name": topic.name,
+                    "type": topic.type_name,
+                    "serialization_format": "cdr",
+                    "offered_qos_profiles": [p.to_dict() for p in topic.qos_profiles],
+                    "type_description_hash": topic.type_hash,
+                },
+                "message_count": topic.message_count,
+            }
+            for topic in topics
+        ],
+        "compression_format": "",
+        "compression_mode": "",
+        "relative_file_paths": list(files),
+        "files": [{"path": name, **span.times(), "message_count": span.message_count}
+                  for name, span in files.items()],
+        "custom_data": {},
+        "ros_distro": ROS_DISTRO,
+    }
+
+
 class BagWriter:
     """A rosbag2 bag being written: ``<path>/metadata.yaml`` and ``<path>/<name>_0.mcap``.
 
@@ -174,8 +227,7 @@ class BagWriter:
         self._chunk_bytes = 0
         self._chunk_messages = 0
         self._metadata_behind = False  # chunks were written since metadata.yaml was
-        self._start_ns: int | None = None
-        self._end_ns = 0
+        self._span = _Span()  # of the messages written
         self._closed = False
         self._writer.start(profile="ros2", library=_LIBRARY)
         self._file.flush()
@@ -264,8 +316,7 @@ class BagWriter:
             publish_time=publish_time_ns,
         )
         entry.message_count += 1
-        self._start_ns = log_time_ns if self._start_ns is None else min(self._start_ns, log_time_ns)
-        self._end_ns = max(self._end_ns, log_time_ns)
+        self._span.add(log_time_ns)
         self._chunk_messages += 1
         self._chunk_bytes += len(data)
         if self._chunk_bytes >= self._chunk_size:
@@ -309,43 +360,7 @@ class BagWriter:
 
     def _metadata(self) -> dict[str, Any]:
         """The rosbag2 BagMetadata (version 9) of what has been written."""
-        message_count = self.message_count
-        start_ns = self._start_ns if self._start_ns is not None else 0
-        duration = {"nanoseconds": self._end_ns - start_ns}
-        starting_time = {"nanoseconds_since_epoch": start_ns}
-        return {
-            "version": METADATA_VERSION,
-            "storage_identifier": "mcap",
-            "duration": duration,
-            "starting_time": starting_time,
-            "message_count": message_count,
-            "topics_with_message_count": [
-                {
-                    "topic_metadata": {
-                        "name": topic.name,
-                        "type": topic.type_name,
-                        "serialization_format": "cdr",
-                        "offered_qos_profiles": [p.to_dict() for p in topic.qos_profiles],
-                        "type_description_hash": topic.type_hash,
-                    },
-                    "message_count": topic.message_count,
-                }
-                for topic in self._topics.values()
-            ],
-            "compression_format": "",
-            "compression_mode": "",
-            "relative_file_paths": [self.mcap_path.name],
-            "files": [
-                {
-                    "path": self.mcap_path.name,
-                    "starting_time": starting_time,
-                    "duration": duration,
-                    "message_count": message_count,
-                }
-            ],
-            "custom_data": {},
-            "ros_distro": ROS_DISTRO,
-        }
+        return _metadata(list(self._topics.values()), {self.mcap_path.name: self._span})
 
     def _write_metadata(self, durable: bool = False) -> None:
         """Replace metadata.yaml atomically; durable: flushed to disk too, as close() needs."""
@@ -358,6 +373,38 @@ class BagWriter:
         temporary = self.path / ".metadata.yaml.tmp"
         temporary.write_text(text, encoding="utf-8")
         os.replace(temporary, self.path / "metadata.yaml")
+
+
+def reindex(path: Path) -> dict[str, Any]:
+    """Rebuild a bag directory's metadata.yaml from its MCAP files, as ``ros2 bag reindex``
+    does: after a recorder was killed, metadata.yaml can list fewer messages (or topics) than
+    the MCAP holds, and readers that go by it (rosbags) then miss them. Every message is read
+    (CRCs checked); the metadata written is the bag's BagMetadata.
+
+    Returns:
+        The metadata written (metadata.yaml's rosbag2_bagfile_information).
+
+    Raises:
+        BagError: path is not a directory with MCAP files.
+        BagReadError: an MCAP file is not readable.
+    """
+    path = Path(path)
+    files = sorted(path.glob("*.mcap")) if path.is_dir() else []
+    if not files:
+        raise BagError(f"{path} is not a bag directory with MCAP files")
+    topics: dict[str, _Topic] = {}
+    spans: dict[str, _Span] = {}
+    for file in files:
+        for info in read_topics(file):
+            topics.setdefault(info.name, _Topic(info.name, info.type_name, info.offered_qos_profiles,
+                                                info.type_hash, channel_id=-1))
+        span = spans[file.name] = _Span()
+        for message in read_raw(file):
+            topics[message.topic].message_count += 1
+            span.add(message.log_time_ns)
+    metadata = _metadata(list(topics.values()), spans)
+    write_atomically(path / "metadata.yaml", _dump({"rosbag2_bagfile_information": metadata}))
+    return metadata
 
 
 class _Dumper(yaml.SafeDumper):

@@ -1,5 +1,5 @@
-"""`ros2 run lfd_bag offline {memory,rebuild,evaluate} ...`: the offline tools of offline.py on
-the command line. No ROS graph is needed; bags are read with lfd_bag.bag_reader.
+"""`ros2 run lfd_bag offline {memory,rebuild,evaluate,reindex} ...`: the offline tools of
+offline.py on the command line. No ROS graph is needed; bags are read with lfd_bag.bag_reader.
 
 Exit status: 0 done, 1 the bags, files or parameters cannot give what was asked (the reason on
 stderr, and no output file written), 2 a usage error.
@@ -19,6 +19,8 @@ from lfd_learner.memory import LOOKUPS, Memory
 from lfd_learner.memory_file import MemoryFileError, load_memory, save_memory
 
 from lfd_bag.bag_contents import TOPICS, OfflineError, Sync, parse_remaps
+from lfd_bag.bag_reader import BagReadError
+from lfd_bag.bag_writer import BagError, reindex
 from lfd_bag.offline import EvaluatedStep, build_memory, evaluate, read_settings, rebuild_memory
 
 CSV_COLUMNS = ("episode", "phase", "step", "stamp_ns", "recorded_v", "recorded_omega", "policy_v",
@@ -30,6 +32,7 @@ Offline use of recorded bags (lfd_bag recorder or `ros2 bag record`), with no gr
   memory    build a memory M = G(TR) from the demonstrations in bags
   rebuild   rebuild the learner's memory exactly from its demonstrations and critiques
   evaluate  compare, step by step, what a memory's policy would have chosen with what was sent
+  reindex   rebuild a bag's metadata.yaml from its MCAP files (after a recorder was killed)
 
 Run `offline <command> --help` for the options of each."""
 
@@ -92,6 +95,13 @@ def _parser() -> argparse.ArgumentParser:
                             help=f"the CSV to write, columns {', '.join(CSV_COLUMNS)}")
     evaluation.add_argument("--phases", nargs="+", default=[], metavar="PHASE",
                             help="evaluate only episodes of these phases (default: all)")
+    reindex = commands.add_parser(
+        "reindex", help="rebuild a bag's metadata.yaml from its MCAP files",
+        description="Rebuild each bag directory's metadata.yaml from the MCAP files in it, as "
+                    "`ros2 bag reindex` does. A recorder killed mid-run leaves a metadata.yaml "
+                    "that can list fewer messages or topics than its MCAP file holds (up to "
+                    "one flush_period); readers that go by it, such as rosbags, then miss them.")
+    reindex.add_argument("bags", nargs="+", type=Path, metavar="BAG", help="bag directories")
     for command in (memory, evaluation):  # a rebuild reads only bags with lfd/episode
         command.add_argument("--gap", type=float, metavar="SECONDS",
                              help="for bags without lfd/episode: split the steps into runs "
@@ -102,6 +112,8 @@ def _parser() -> argparse.ArgumentParser:
 
 def main(argv: Sequence[str] | None = None) -> int:
     args = _parser().parse_args(argv)
+    if args.command == "reindex":
+        return _reindex(args.bags)
     try:
         settings = read_settings(args.params, args.node, args.lookup)
         options = {"remap": parse_remaps(args.remap), "sync": args.input_sync, "warn": _warn}
@@ -126,6 +138,18 @@ def main(argv: Sequence[str] | None = None) -> int:
     print(f"wrote {args.output}: {len(memory)} datapoints ({memory.lookup} lookup, revision "
           f"{memory.revision}) from {len(built.demonstrations)} demonstrations{critiques}; "
           f"trajectory ids {ids}")
+    return 0
+
+
+def _reindex(bags: Sequence[Path]) -> int:
+    for bag in bags:
+        try:
+            metadata = reindex(bag)
+        except (BagError, BagReadError, OSError) as error:
+            print(f"offline reindex: error: {error}", file=sys.stderr)
+            return 1
+        print(f"wrote {bag / 'metadata.yaml'}: {metadata['message_count']} messages on "
+              f"{len(metadata['topics_with_message_count'])} topics")
     return 0
 
 
