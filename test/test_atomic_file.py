@@ -4,10 +4,12 @@ from __future__ import annotations
 
 import os
 import stat
+import subprocess
+import sys
 from pathlib import Path
 
 import pytest
-from lfd_learner.atomic_file import write_atomically
+from lfd_learner.atomic_file import remove_orphans, write_atomically
 
 
 def test_text_and_bytes_replace_the_file_with_a_new_files_permissions(tmp_path: Path) -> None:
@@ -40,3 +42,43 @@ def test_a_failed_write_leaves_the_old_file_and_no_temporary(tmp_path: Path,
         write_atomically(path, b"new")
     assert path.read_bytes() == b"old"
     assert [p.name for p in tmp_path.iterdir()] == ["memory.npz"]
+
+
+_WRITER = """
+import os, signal, sys, time
+from pathlib import Path
+from lfd_learner import atomic_file
+def stop_before_the_rename(*_):
+    if sys.argv[2] == "die":
+        os.kill(os.getpid(), signal.SIGKILL)  # a kill -9 during a save
+    print("writing", flush=True)
+    time.sleep(60)  # a save still under way
+atomic_file.os.replace = stop_before_the_rename
+atomic_file.write_atomically(Path(sys.argv[1]), b"x" * 100_000)
+"""
+
+
+def test_orphaned_temporaries_are_removed_and_a_live_writers_kept(tmp_path: Path) -> None:
+    """Issue 13: every kill during a save left a .memory.npz.<hex> file forever."""
+    path = tmp_path / "memory.npz"
+    write_atomically(path, b"saved")
+    for _ in range(3):
+        subprocess.run([sys.executable, "-c", _WRITER, str(path), "die"], check=False, timeout=30)
+    live = subprocess.Popen([sys.executable, "-c", _WRITER, str(path), "live"], stdout=subprocess.PIPE,
+                            text=True)
+    try:
+        assert live.stdout.readline() == "writing\n"
+        other = tmp_path / ".memory.npz.backup"  # not a temporary of ours
+        other.write_bytes(b"")
+        temporaries = sorted(p.name for p in tmp_path.iterdir() if p.name.startswith(".memory.npz."))
+        assert len(temporaries) == 5
+        removed = remove_orphans(path)
+        assert len(removed) == 3
+        left = sorted(p.name for p in tmp_path.iterdir())
+        assert len(left) == 3 and "memory.npz" in left and other.name in left  # and the live one
+        assert path.read_bytes() == b"saved"
+    finally:
+        live.kill()
+        live.wait()
+    assert len(remove_orphans(path)) == 1  # its writer has died now
+    assert remove_orphans(tmp_path / "missing" / "memory.npz") == []

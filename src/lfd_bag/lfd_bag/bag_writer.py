@@ -35,7 +35,7 @@ from types import TracebackType
 from typing import Any, Self
 
 import yaml
-from lfd_learner.atomic_file import write_atomically
+from lfd_learner.atomic_file import remove_orphans, write_atomically
 from mcap.data_stream import RecordBuilder
 from mcap.records import DataEnd, Footer
 from mcap.writer import CompressionType, Writer
@@ -364,15 +364,10 @@ class BagWriter:
 
     def _write_metadata(self, durable: bool = False) -> None:
         """Replace metadata.yaml atomically; durable: flushed to disk too, as close() needs."""
-        text = _dump({"rosbag2_bagfile_information": self._metadata()})
         self._metadata_behind = False
-        if durable:
-            write_atomically(self.path / "metadata.yaml", text)
-            return
-        # No fsync: flushes run on the recorder's only thread, which an fsync would stall.
-        temporary = self.path / ".metadata.yaml.tmp"
-        temporary.write_text(text, encoding="utf-8")
-        os.replace(temporary, self.path / "metadata.yaml")
+        # Flushes are not durable: they run on the recorder's only thread, which an fsync stalls.
+        write_atomically(self.path / "metadata.yaml",
+                         _dump({"rosbag2_bagfile_information": self._metadata()}), durable=durable)
 
 
 def reindex(path: Path) -> dict[str, Any]:
@@ -404,6 +399,7 @@ def reindex(path: Path) -> dict[str, Any]:
             span.add(message.log_time_ns)
     metadata = _metadata(list(topics.values()), spans)
     write_atomically(path / "metadata.yaml", _dump({"rosbag2_bagfile_information": metadata}))
+    remove_orphans(path / "metadata.yaml")  # a killed recorder's unfinished metadata
     return metadata
 
 
