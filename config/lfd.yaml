@@ -17,6 +17,11 @@
     # diff_drive_controller takes TwistStamped in Jazzy). The experiment sets it true: the
     # stamp tells which step a command answers, which makes lockstep runs deterministic.
     stamped_cmd: false
+    # The teacher and the learner refuse, like a NaN, odometry and ball positions farther than
+    # this (m) from the odometry origin, with a zero command: no base doing this task drives a
+    # kilometre from where its odometry started, so such a position is broken odometry or
+    # tracking (and near 1e154 the lookup's squared distances overflow). Not from the paper.
+    position_limit: 1000.0
 
 simulator:
   ros__parameters:

@@ -7,7 +7,7 @@ import math
 import numpy as np
 import pytest
 from lfd_learner.command import STOP, Command, Limits, limit_command
-from lfd_learner.controller import Controller, NonFiniteObservation
+from lfd_learner.controller import Controller, InvalidObservation
 from lfd_learner.geometry import Pose2D
 from lfd_learner.memory import Memory, Trajectory
 from lfd_learner.observations import ObservationTracker
@@ -86,7 +86,7 @@ def test_an_observation_that_is_not_finite_interrupts(inputs: tuple) -> None:
     policy = Wanting(Command(1.0, 1.0))
     controller = Controller(policy, Limits(), DT)
     controller.step(0, *path(1)[0])
-    with pytest.raises(NonFiniteObservation, match="not finite"):
+    with pytest.raises(InvalidObservation, match="not finite"):
         controller.step(1, *inputs)
     assert len(policy.seen) == 1  # the policy never saw it
     step = controller.step(2, *path(3)[2])
@@ -97,11 +97,29 @@ def test_an_observation_that_is_not_finite_interrupts(inputs: tuple) -> None:
     assert step.index == 1
 
 
+@pytest.mark.parametrize("inputs", [
+    (Pose2D(1e154, 0.0, 0.0), 1.0, 1.0),  # issue 13: the lookup's squared distances overflowed
+    (Pose2D(0.0, 0.0, 0.0), 1.0, -1e300),
+    (Pose2D(0.0, -1000.5, 0.0), 1.0, 1.0),
+])
+def test_a_position_beyond_the_limit_interrupts_before_the_lookup(inputs: tuple) -> None:
+    rng = np.random.default_rng(0)
+    memory = Memory.from_demonstrations(
+        [(1, Trajectory(rng.normal(size=(50, 6)), rng.normal(size=(50, 2)) * 0.05))])
+    controller = Controller(NearestNeighbourPolicy(memory), Limits(), DT, position_limit=1000.0)
+    controller.step(0, *path(1)[0])
+    with pytest.raises(InvalidObservation, match=r"beyond position_limit \(1000 m\)"):
+        controller.step(1, *inputs)
+    assert controller.step(2, Pose2D(0.0, 999.0, 0.0), 1.0, 1.0).index == 1  # within: driven
+    with pytest.raises(ValueError, match="position_limit"):
+        Controller(None, Limits(), DT, position_limit=0.0)
+
+
 def test_a_policy_command_that_is_not_finite_interrupts() -> None:
     controller = Controller(Wanting(Command(0.01, 0.0)), Limits(), DT)
     controller.step(0, *path(1)[0])
     controller.policy = Wanting(Command(math.nan, 0.0))
-    with pytest.raises(NonFiniteObservation, match="policy command"):
+    with pytest.raises(InvalidObservation, match="policy command"):
         controller.step(1, *path(2)[1])
     controller.policy = policy = Wanting(Command(0.01, 0.0))
     assert controller.step(2, *path(3)[2]).index == 1
@@ -128,7 +146,7 @@ def test_without_a_policy_it_only_observes() -> None:
     assert controller.observe(robot, x, y).shape == (6,)
     with pytest.raises(RuntimeError, match="no policy"):
         controller.step(0, robot, x, y)
-    with pytest.raises(NonFiniteObservation):
+    with pytest.raises(InvalidObservation):
         controller.observe(robot, math.nan, y)
 
 

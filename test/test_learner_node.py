@@ -24,7 +24,7 @@ import pytest
 from geometry_msgs.msg import PoseStamped, Twist, TwistStamped
 from lfd_experiment.graph import NodeProcess, node_process, ros_arguments, wait_for_endpoints
 from lfd_learner.command import STOP, Command, Limits
-from lfd_learner.controller import Controller, NonFiniteObservation, Step
+from lfd_learner.controller import Controller, InvalidObservation, Step
 from lfd_learner.critique_update import CritiquedStep, critique_update
 from lfd_learner.demonstration import DemonstrationRecorder
 from lfd_learner.geometry import Pose2D, quaternion_from_yaw
@@ -242,7 +242,7 @@ def expected_steps(memory: Memory, start_ns: int, run: Sequence[State],
         inputs = inputs_of(stamp_of(start_ns, i), state)
         try:
             steps.append(controller.step(inputs.stamp_ns, inputs.robot, inputs.ball_x, inputs.ball_y))
-        except NonFiniteObservation:
+        except InvalidObservation:
             steps.append(None)
     return steps
 
@@ -591,6 +591,26 @@ def test_a_non_finite_observation_gives_a_zero_command(world: World, node_proces
                     TIMEOUT), "the learner did not log why it stopped"
 
 
+def test_positions_beyond_the_limit_give_a_zero_command_and_the_learner_stays_up(
+        world: World, node_processes: list, tmp_path: Path) -> None:
+    """Issue 13: odometry or ball coordinates of 1e154 and more killed the learner (the
+    lookup's squared distances overflowed). Refused like a NaN: a zero command, one log line."""
+    memory = synthetic_memory()
+    process = start_learner(node_processes, tmp_path, saved_memory(tmp_path, memory))
+    world.wait_for_learner()
+    run, start_ns = states(10), 5_000_000_000
+    run[3] = State(Pose2D(1e154, run[3].robot.y, run[3].robot.theta), run[3].ball_x, run[3].ball_y)
+    run[6] = State(run[6].robot, run[6].ball_x, -1e300)
+    world.start_episode(1, start_ns)
+    for i, state in enumerate(run):
+        world.step(stamp_of(start_ns, i), state)
+    for i in (3, 6):
+        assert world.commands_at(stamp_of(start_ns, i)) == [STOP]
+    assert len(world.wait_for_decisions(1, 8)) == 8
+    assert wait_for(lambda: "beyond position_limit (1000 m)" in log_text(process), TIMEOUT)
+    assert process.poll() is None
+
+
 def test_a_ball_in_a_foreign_frame_gives_no_command_and_an_error(world: World, node_processes: list,
                                                                  tmp_path: Path) -> None:
     memory = synthetic_memory()
@@ -671,6 +691,23 @@ def test_the_memory_and_its_decisions_survive_a_restart(world: World, node_proce
         assert (new.step, new.memory_revision, new.command) == (old.step, old.memory_revision, old.command)
         for field in ("observation", "datapoint", "distance"):
             assert list(getattr(new, field)) == list(getattr(old, field))
+
+
+def test_a_learner_starting_removes_what_interrupted_saves_left(
+        world: World, node_processes: list, tmp_path: Path) -> None:
+    """Issue 13: each kill during a save left a .memory.npz.<hex> file forever (88 files, 42.6 MB
+    after 265 kills). Temporaries nobody writes any more go at start; the memory is kept."""
+    memory_file = saved_memory(tmp_path)
+    saved = memory_file.read_bytes()
+    orphans = [tmp_path / f".memory.npz.{hex_}" for hex_ in ("0123abcd", "fedc9876")]
+    for orphan in orphans:
+        orphan.write_bytes(saved[: len(saved) // 2])  # as a save killed half-way leaves it
+    process = start_learner(node_processes, tmp_path, memory_file)
+    assert world.wait_for_learner().datapoints == len(synthetic_memory())
+    assert not any(orphan.exists() for orphan in orphans)
+    assert memory_file.read_bytes() == saved
+    assert wait_for(lambda: log_text(process).count("left by a save that was interrupted") == 2,
+                    TIMEOUT)
 
 
 def test_a_critique_raises_exactly_the_m_of_the_datapoints_used_at_bad_steps(

@@ -55,7 +55,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from lfd_learner.command import STOP, Command, limit_command
-from lfd_learner.controller import Controller, NonFiniteObservation
+from lfd_learner.controller import Controller, InvalidObservation
 from lfd_learner.critique_update import CritiqueError
 from lfd_learner.demonstration import DemonstrationRecorder
 from lfd_learner.inputs import Inputs
@@ -245,7 +245,7 @@ def record_demonstration(learner: Learner, segment: Segment,
     for inputs in segment.steps:
         try:
             observation = learner.controller.observe(inputs.robot, inputs.ball_x, inputs.ball_y)
-        except NonFiniteObservation:
+        except InvalidObservation:
             continue  # not recorded, as in the node
         recorder.add_observation(inputs.stamp_ns, observation)
     for recorded in segment.commands(commands):
@@ -413,7 +413,8 @@ def held_commands(steps: Sequence[Inputs], commands: Sequence[RecordedCommand]) 
 
 def evaluate_segment(policy: NearestNeighbourPolicy, settings: LearnerSettings, bag: Path,
                      segment: Segment, commands: Sequence[RecordedCommand]) -> list[EvaluatedStep]:
-    controller = Controller(policy, settings.limits, settings.dt)  # reset, as at a START
+    controller = Controller(policy, settings.limits, settings.dt,  # reset, as at a START
+                            position_limit=settings.position_limit)
     steps = segment.acted()
     recorded = held_commands(steps, segment.commands(commands))
     evaluated: list[EvaluatedStep] = []
@@ -421,7 +422,7 @@ def evaluate_segment(policy: NearestNeighbourPolicy, settings: LearnerSettings, 
     for inputs, command in zip(steps, recorded, strict=True):
         try:
             observation = controller.observe(inputs.robot, inputs.ball_x, inputs.ball_y)
-        except NonFiniteObservation:
+        except InvalidObservation:
             previous = command  # no step: the node stopped (and took no decision)
             continue
         action = policy.act(observation, previous)

@@ -38,7 +38,8 @@ from collections.abc import Callable, Iterator
 from pathlib import Path
 
 import rclpy
-from lfd_learner.nodes import REPLAY_CLOCK_QOS
+from lfd_learner.nodes import REPLAY_CLOCK_QOS, STARTUP_ERRORS, exit_with_error
+from lfd_learner.parameters import declare
 from rclpy.duration import Duration
 from rclpy.node import Node
 from rclpy.parameter import Parameter
@@ -68,21 +69,22 @@ class Player(Node):
 
     def __init__(self) -> None:
         super().__init__("player")
-        bag = self.declare_parameter("bag", "").value
-        self._rate = self.declare_parameter("rate", 1.0).value
-        wanted = set(self.declare_parameter("topics", Parameter.Type.STRING_ARRAY).value or ())
-        order = self.declare_parameter("message_order", "received").value
-        clock = self.declare_parameter("clock", False).value
-        self._subscribers = self.declare_parameter("wait_for_subscribers", 0).value
-        self._wait_timeout = self.declare_parameter("wait_timeout", 10.0).value
-        depth = self.declare_parameter("queue_depth", 1000).value
+        bag = declare(self, "bag", "", "the bag directory or .mcap file to replay")
+        self._rate = declare(self, "rate", 1.0, "speed against the recording's (0: as fast as "
+                             "possible)", at_least=0.0)
+        wanted = set(declare(self, "topics", [], "topics to replay (empty: all)",
+                             type_=Parameter.Type.STRING_ARRAY))
+        order = declare(self, "message_order", "received", "play by log time (received) or "
+                        "publish time (sent)", choices=tuple(_MESSAGE_TIMES))
+        clock = declare(self, "clock", False, "publish /clock")
+        self._subscribers = declare(self, "wait_for_subscribers", 0, "subscribers every topic "
+                                    "must have before playing", at_least=0)
+        self._wait_timeout = declare(self, "wait_timeout", 10.0, "s to wait for them",
+                                     above=0.0)
+        depth = declare(self, "queue_depth", 1000, "publisher queue depth (KEEP_LAST)", at_least=1)
         if not bag:
             raise PlayerError("parameter bag (the bag to replay) is not set")
         self._bag = Path(bag)
-        if self._rate < 0:
-            raise PlayerError(f"rate must be 0 (as fast as possible) or more, not {self._rate}")
-        if order not in _MESSAGE_TIMES:
-            raise PlayerError(f"message_order must be {' or '.join(_MESSAGE_TIMES)}, not {order!r}")
         self._sent_order = order == "sent"
         self._time_of = _MESSAGE_TIMES[order]
 
@@ -171,19 +173,21 @@ class Player(Node):
 
 
 def main(args: list[str] | None = None) -> None:
-    rclpy.init(args=args)
-    player = None
     try:
+        rclpy.init(args=args)
         player = Player()
-        player.play()
-    except (PlayerError, BagReadError) as error:
-        raise SystemExit(f"player: {error}") from None
+    except (PlayerError, BagReadError, *STARTUP_ERRORS) as error:
+        exit_with_error(error)
+    try:
+        try:
+            player.play()
+        finally:
+            player.destroy_node()
+    except (PlayerError, BagReadError) as error:  # no subscribers came, or a damaged bag
+        exit_with_error(error)
     except KeyboardInterrupt:
         pass
-    finally:
-        if player is not None:
-            player.destroy_node()
-        rclpy.try_shutdown()
+    rclpy.try_shutdown()
 
 
 if __name__ == "__main__":

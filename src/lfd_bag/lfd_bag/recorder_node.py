@@ -38,6 +38,8 @@ from pathlib import Path
 from typing import Any
 
 import rclpy
+from lfd_learner.nodes import STARTUP_ERRORS, exit_with_error
+from lfd_learner.parameters import declare
 from rclpy.clock import Clock, ClockType
 from rclpy.exceptions import InvalidTopicNameException
 from rclpy.executors import ExternalShutdownException
@@ -49,7 +51,7 @@ from rclpy.topic_endpoint_info import TopicEndpointInfo
 from rclpy.topic_or_service_is_hidden import topic_or_service_is_hidden
 
 from lfd_bag.bag_reader import BagReadError, message_type
-from lfd_bag.bag_writer import DEFAULT_CHUNK_SIZE, BagError, BagWriter
+from lfd_bag.bag_writer import DEFAULT_CHUNK_SIZE, BagError, BagWriter, Compression
 from lfd_bag.qos import bag_profile, subscription_qos
 from lfd_bag.schema import SchemaError, type_hash
 
@@ -111,20 +113,25 @@ class Recorder(Node):
 
     def __init__(self) -> None:
         super().__init__("recorder")
-        output = self.declare_parameter("output", "").value or time.strftime(
-            "lfd_%Y_%m_%d-%H_%M_%S"
-        )
-        requested = self.declare_parameter("topics", Parameter.Type.STRING_ARRAY).value or ()
+        output = declare(self, "output", "", "the bag directory (default: lfd_<date-time>)")
+        output = output or time.strftime("lfd_%Y_%m_%d-%H_%M_%S")
+        requested = declare(self, "topics", [], "topics to record (empty: all); relative names "
+                            "in the node's namespace", type_=Parameter.Type.STRING_ARRAY)
         try:
             self._wanted = {self.resolve_topic_name(topic, only_expand=True) for topic in requested}
         except InvalidTopicNameException as error:
             raise BagError(f"topics: {error}") from None
-        missing_warning = self.declare_parameter("missing_warning", 5.0).value
-        discovery_period = self.declare_parameter("discovery_period", 0.2).value
-        flush_period = self.declare_parameter("flush_period", 0.5).value
-        self._depth = self.declare_parameter("queue_depth", 1000).value
-        compression = self.declare_parameter("compression", "none").value
-        chunk_size = self.declare_parameter("chunk_size", DEFAULT_CHUNK_SIZE).value
+        missing_warning = declare(self, "missing_warning", 5.0, "s after which a requested topic "
+                                  "with no publisher is warned of", above=0.0)
+        discovery_period = declare(self, "discovery_period", 0.2, "s between looks for new topics",
+                                   above=0.0)
+        flush_period = declare(self, "flush_period", 0.5, "s between flushes to disk", above=0.0)
+        self._depth = declare(self, "queue_depth", 1000, "subscription queue depth (KEEP_LAST)",
+                              at_least=1)
+        compression = declare(self, "compression", "none", "MCAP chunk compression",
+                              choices=tuple(Compression))
+        chunk_size = declare(self, "chunk_size", DEFAULT_CHUNK_SIZE, "message bytes per MCAP chunk",
+                             at_least=1)
         self._use_sim_time = self.get_parameter("use_sim_time").value
         # The node's clock. Without sim time that is the system clock, which time.time_ns reads
         # in well under a microsecond; rclpy's Clock.now() takes about 13 us per message.
@@ -227,12 +234,11 @@ def main(args: list[str] | None = None) -> None:
     # rclpy's handlers end the spin on SIGINT and SIGTERM and then call the handler found at
     # rclpy.init. Replacing Python's KeyboardInterrupt there means no message is half-written.
     signal.signal(signal.SIGINT, lambda signum, frame: None)
-    rclpy.init(args=args)
     try:
+        rclpy.init(args=args)
         recorder = Recorder()
-    except BagError as error:
-        rclpy.try_shutdown()
-        raise SystemExit(f"recorder: {error}") from None
+    except (BagError, *STARTUP_ERRORS) as error:
+        exit_with_error(error)
     try:
         rclpy.spin(recorder)
     except ExternalShutdownException:

@@ -40,14 +40,12 @@ from datetime import UTC, datetime
 from pathlib import Path
 
 from geometry_msgs.msg import PoseStamped
-from lfd_learner.messages import (
-    to_time,
-)
+from lfd_learner.messages import to_time
 from lfd_learner.nodes import EVENT_QOS, spin
+from lfd_learner.parameters import declare
 from lfd_learner.serialized import ball_from_data, decision_from_data, odometry_from_data
 from lfd_sim.messages import episode_event_msg, episode_info_from_msg
 from nav_msgs.msg import Odometry
-from rcl_interfaces.msg import ParameterDescriptor, ParameterType
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.qos import QoSProfile, ReliabilityPolicy
@@ -116,13 +114,18 @@ class LearnerClient:
 class CriticNode(Node):
     def __init__(self) -> None:
         super().__init__("critic")
-        max_episodes = self.declare_parameter("max_episodes", 500).value
-        phases = self.declare_parameter("decision_phases", list(DECISION_PHASES),
-                                        ParameterDescriptor(type=ParameterType.PARAMETER_STRING_ARRAY)).value
-        depth = self.declare_parameter("queue_depth", 5000).value
-        learner_service = self.declare_parameter("learner_service", "/learner/apply_critique").value
-        self.learner_timeout = self.declare_parameter("learner_timeout", 5.0).value
-        log_path = Path(self.declare_parameter("critique_log", "~/.ros/lfd/critiques.jsonl").value)
+        max_episodes = declare(self, "max_episodes", 500, "episodes kept for critique, the most "
+                               "recent ones", at_least=1)
+        phases = declare(self, "decision_phases", list(DECISION_PHASES), "phases the learner "
+                         "drives: their episodes are complete with all its decisions")
+        depth = declare(self, "queue_depth", 5000, "depth of the odom, ball and lfd/decision "
+                        "subscriptions", at_least=1)
+        learner_service = declare(self, "learner_service", "/learner/apply_critique",
+                                  "the learner's service that applies per-step labels")
+        self.learner_timeout = declare(self, "learner_timeout", 5.0, "s to wait for the learner's "
+                                       "service and its answer", above=0.0)
+        log_path = Path(declare(self, "critique_log", "~/.ros/lfd/critiques.jsonl",
+                                "every accepted critique is appended here (JSON Lines)"))
 
         self.store = EpisodeStore(max_episodes, phases)
         self.log = CritiqueLog(log_path.expanduser())

@@ -38,19 +38,26 @@ class Step:
     distances: tuple[float, ...]
 
 
-class NonFiniteObservation(LfdLearnerError, ValueError):
-    """The inputs gave an observation, or the policy a command, with NaN or infinite values:
-    do not drive on it."""
+POSITION_LIMIT = 1000.0  # m: config/lfd.yaml's position_limit
+
+
+class InvalidObservation(LfdLearnerError, ValueError):
+    """The inputs gave an observation with NaN or infinite values or positions beyond the
+    position limit, or the policy a command that is not finite: do not drive on it."""
 
 
 class Controller:
     """A policy, the observations it is fed, and the command it last sent. Without a policy
     (a learner that has not been shown anything yet) it can only observe."""
 
-    def __init__(self, policy: Policy | None, limits: Limits, dt: float) -> None:
+    def __init__(self, policy: Policy | None, limits: Limits, dt: float, *,
+                 position_limit: float = POSITION_LIMIT) -> None:
+        if not position_limit > 0.0:
+            raise ValueError(f"position_limit must be > 0, got {position_limit!r}")
         self.policy = policy
         self.limits = limits
         self.dt = dt
+        self.position_limit = position_limit
         self._tracker = ObservationTracker()
         self._previous = STOP
         self._index = 0
@@ -73,20 +80,28 @@ class Controller:
         """The observation at this step, without acting on it.
 
         Raises:
-            NonFiniteObservation: the inputs are not finite; the controller is interrupted.
+            InvalidObservation: the inputs are not finite, or a position is farther than
+                position_limit from the origin (no world is that large: broken odometry or
+                tracking; near 1e154 the lookup's squared distances overflow); the controller
+                is interrupted.
         """
+        limit = self.position_limit
+        if not all(abs(value) <= limit for value in (robot.x, robot.y, ball_x, ball_y)):
+            self.interrupt()
+            raise InvalidObservation(f"robot {robot}, ball ({ball_x}, {ball_y}): not finite, or "
+                                     f"beyond position_limit ({limit:g} m)")
         observation = self._tracker.observe(robot, ball_x, ball_y)
         if not np.isfinite(observation).all():
             self.interrupt()
-            raise NonFiniteObservation(f"observation {observation} from robot {robot}, "
-                                       f"ball ({ball_x}, {ball_y}) is not finite")
+            raise InvalidObservation(f"observation {observation} from robot {robot}, "
+                                     f"ball ({ball_x}, {ball_y}) is not finite")
         return observation
 
     def step(self, stamp_ns: int, robot: Pose2D, ball_x: float, ball_y: float) -> Step:
         """Observe, act, and limit the command.
 
         Raises:
-            NonFiniteObservation: as observe(); or the policy's command was not finite.
+            InvalidObservation: as observe(); or the policy's command was not finite.
         """
         if self.policy is None:
             raise RuntimeError("the controller has no policy to step with")
@@ -94,7 +109,7 @@ class Controller:
         action = self.policy.act(observation, self._previous)
         if not action.command.is_finite():
             self.interrupt()
-            raise NonFiniteObservation(f"policy command {action.command} is not finite")
+            raise InvalidObservation(f"policy command {action.command} is not finite")
         command = limit_command(action.command, self._previous, self.limits, self.dt)
         step = Step(stamp_ns, self._index, observation, command, action.datapoints, action.distances)
         self._previous = command

@@ -33,18 +33,17 @@ it withdraws a command of its own in force as it does on leaving an episode it d
 from __future__ import annotations
 
 from collections.abc import Callable
-from dataclasses import fields
 
 import numpy as np
 from geometry_msgs.msg import PoseStamped, Twist, TwistStamped
 from nav_msgs.msg import Odometry
-from rcl_interfaces.msg import ParameterDescriptor, ParameterType
 from rclpy.clock import ROSClock
 from rclpy.node import Node
+from rclpy.parameter import Parameter
 from std_srvs.srv import SetBool
 
-from lfd_learner.command import STOP, Command, Limits, control_period
-from lfd_learner.controller import Controller, NonFiniteObservation, Step
+from lfd_learner.command import STOP, Command, control_period
+from lfd_learner.controller import POSITION_LIMIT, Controller, InvalidObservation, Step
 from lfd_learner.episode_gate import Episode, EpisodeGate, Role
 from lfd_learner.inputs import BallPose, FrameError, Inputs, InputSync
 from lfd_learner.inputs import Odometry as OdometryReading
@@ -54,8 +53,11 @@ from lfd_learner.messages import (
     to_ns,
 )
 from lfd_learner.nodes import COMMAND_QOS, EVENT_QOS, INPUT_QOS
+from lfd_learner.parameters import declare, declare_shared
 from lfd_learner.serialized import ball_from_data, odometry_from_data
 from lfd_msgs.msg import EpisodeEvent
+
+_STRINGS = Parameter.Type.STRING_ARRAY
 
 
 class ControllerNode(Node):
@@ -63,23 +65,27 @@ class ControllerNode(Node):
 
     def __init__(self, node_name: str, *, drive_phases: list[str], record_phases: list[str]) -> None:
         super().__init__(node_name)
-        rate = self.declare_parameter("control_rate", 25.0).value
+        rate, self.limits, self.stamped_cmd = declare_shared(self)
         self.dt = control_period(rate)
-        self.limits = Limits.from_parameters({f.name: self.declare_parameter(f.name, f.default).value
-                                              for f in fields(Limits)})
-        self.stamped_cmd = self.declare_parameter("stamped_cmd", False).value
-        sync = self.declare_parameter("input_sync", "exact").value
-        if sync not in ("exact", "latest"):
-            raise ValueError(f"input_sync must be 'exact' or 'latest', got {sync!r}")
-        timeout = self.declare_parameter("input_timeout", 2.0 / rate).value
+        sync = declare(self, "input_sync", "exact", "pair odometry and ball pose by equal stamps "
+                       "(exact) or take the newest of each at every tick (latest)",
+                       choices=("exact", "latest"))
+        timeout = declare(self, "input_timeout", 2.0 / rate, "s: inputs older than this stop "
+                          "the robot (default two control periods)", above=0.0)
         self.input_timeout_ns = round(timeout * 1e9)
-        self.follow_episodes = self.declare_parameter("follow_episodes", True).value
-        drive_phases = self._string_list("drive_phases", drive_phases)
-        record_phases = self._string_list("record_phases", record_phases)
-        self.enabled = self.declare_parameter("enabled", True).value
+        self.follow_episodes = declare(self, "follow_episodes", True,
+                                       "act in the episodes of lfd/episode (false: always)")
+        drive_phases = declare(self, "drive_phases", drive_phases,
+                               "episode phases this node drives in", type_=_STRINGS)
+        record_phases = declare(self, "record_phases", record_phases,
+                                "episode phases this node records in", type_=_STRINGS)
+        self.enabled = declare(self, "enabled", True, "drive at start (service ~/enable)")
+        self.position_limit = declare(self, "position_limit", POSITION_LIMIT, "m: positions "
+                                      "farther from the odometry origin are refused as broken",
+                                      above=0.0)
         self.demonstrating = False  # a person drives: record, whatever the episode's phase
 
-        self.controller = Controller(None, self.limits, self.dt)
+        self.controller = Controller(None, self.limits, self.dt, position_limit=self.position_limit)
         self.sync = InputSync(exact=sync == "exact")
         self.gate = EpisodeGate(drive_phases, record_phases, self.input_timeout_ns,
                                 follow=self.follow_episodes)
@@ -102,10 +108,6 @@ class ControllerNode(Node):
         self.create_subscription(PoseStamped, "ball", self._on_ball, INPUT_QOS, raw=True)
         self.create_service(SetBool, "~/enable", self._on_enable)
         self.create_timer(self.dt, self._on_tick)
-
-    def _string_list(self, name: str, default: list[str]) -> list[str]:
-        descriptor = ParameterDescriptor(type=ParameterType.PARAMETER_STRING_ARRAY)
-        return list(self.declare_parameter(name, default, descriptor).value)
 
     # Hooks --------------------------------------------------------------------------------
 
@@ -177,7 +179,7 @@ class ControllerNode(Node):
                 return
             try:
                 observation = self.controller.observe(inputs.robot, inputs.ball_x, inputs.ball_y)
-            except NonFiniteObservation as error:
+            except InvalidObservation as error:
                 self.get_logger().error(f"not recording this step: {error}", throttle_duration_sec=1.0)
                 return
             self.on_observation(inputs.stamp_ns, observation, episode)
@@ -192,7 +194,7 @@ class ControllerNode(Node):
             return
         try:
             step = self.controller.step(inputs.stamp_ns, inputs.robot, inputs.ball_x, inputs.ball_y)
-        except NonFiniteObservation as error:
+        except InvalidObservation as error:
             self.get_logger().error(f"stopping: {error}", throttle_duration_sec=1.0)
             self.send(STOP, inputs.stamp_ns)
             return

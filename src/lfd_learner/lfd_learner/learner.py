@@ -36,7 +36,8 @@ class Trace:
 class Learner:
     def __init__(self, memory: Memory, settings: LearnerSettings) -> None:
         self.settings = settings
-        self.controller = Controller(None, settings.limits, settings.dt)
+        self.controller = Controller(None, settings.limits, settings.dt,
+                                     position_limit=settings.position_limit)
         self.use(memory)
         self._traces: OrderedDict[int, Trace] = OrderedDict()
 

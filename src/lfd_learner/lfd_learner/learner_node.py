@@ -34,6 +34,7 @@ import numpy as np
 from rclpy.clock import Clock, ClockType
 from std_srvs.srv import SetBool
 
+from lfd_learner.atomic_file import remove_orphans
 from lfd_learner.command import Command
 from lfd_learner.controller import Step
 from lfd_learner.controller_node import ControllerNode
@@ -42,10 +43,11 @@ from lfd_learner.demonstration import DemonstrationRecorder
 from lfd_learner.episode_gate import Episode, Role
 from lfd_learner.learner import Learner
 from lfd_learner.learner_settings import LearnerSettings
-from lfd_learner.memory import Memory
+from lfd_learner.memory import LOOKUPS, Memory
 from lfd_learner.memory_file import MemoryFileError, load_memory, save_memory
 from lfd_learner.messages import decision_msg, set_time, to_time
 from lfd_learner.nodes import COMMAND_QOS, DECISION_QOS, EVENT_QOS, STATUS_QOS, spin
+from lfd_learner.parameters import declare
 from lfd_learner.serialized import command_from_data
 from lfd_msgs.msg import Decision, DemonstrationEvent, EpisodeEvent, MemoryStatus
 from lfd_msgs.srv import ApplyCritique
@@ -67,18 +69,26 @@ class LearnerNode(ControllerNode):
 
     def __init__(self) -> None:
         super().__init__("learner", drive_phases=["critique", "test"], record_phases=["train"])
-        memory_file = self.declare_parameter("memory_file", "~/.ros/lfd/memory.npz").value
+        memory_file = declare(self, "memory_file", "~/.ros/lfd/memory.npz",
+                              "where M is loaded from at start and saved after every change")
         self.memory_file = Path(memory_file).expanduser()
-        self.declare_parameter("lookup", "grouped")
-        self.declare_parameter("kappa", 0.1)
-        self.declare_parameter("cap", 1.0)
-        self.declare_parameter("traces_kept", 500)
-        self.demonstration_grace = self.declare_parameter("demonstration_grace", 1.0).value
-        self.declare_parameter("demonstration_from_first_command", True)
+        declare(self, "lookup", "grouped", "the paper's two lookups (grouped) or one over all six "
+                "observations (joint)", choices=tuple(LOOKUPS))
+        declare(self, "kappa", 0.1, "Eq. 3: m += min(cap, kappa / D)", above=0.0)
+        declare(self, "cap", 1.0, "Eq. 3: the largest raise of m at one bad step", above=0.0)
+        declare(self, "traces_kept", 500, "executions whose decision traces are kept for critique",
+                at_least=1)
+        self.demonstration_grace = declare(self, "demonstration_grace", 1.0, "s of wall time to "
+                                           "wait for a demonstration's last commands", above=0.0)
+        declare(self, "demonstration_from_first_command", True,
+                "a demonstration starts at the teacher's first non-zero command")
         settings = LearnerSettings.from_parameters(
-            {name: self.get_parameter(name).value for name in LearnerSettings.parameter_names()})
+            {name: self.get_parameter(name).value
+             for name in (*LearnerSettings.parameter_names(), "position_limit")})
         lookup = settings.lookup
 
+        for orphan in remove_orphans(self.memory_file):
+            self.get_logger().info(f"removed {orphan}, left by a save that was interrupted")
         if self.memory_file.exists():
             memory = load_memory(self.memory_file)  # a bad file stops the node with its reason
             if memory.lookup != lookup:

@@ -13,6 +13,7 @@ from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, fields
 
 from lfd_learner.command import Limits, control_period
+from lfd_learner.controller import POSITION_LIMIT
 from lfd_learner.memory import LOOKUPS
 
 
@@ -27,6 +28,7 @@ class LearnerSettings:
     drive_phases: tuple[str, ...] = ("critique", "test")
     record_phases: tuple[str, ...] = ("train",)
     from_first_command: bool = True  # parameter demonstration_from_first_command
+    position_limit: float = POSITION_LIMIT  # m: positions beyond are refused (controller.py)
 
     def __post_init__(self) -> None:
         if self.lookup not in LOOKUPS:
@@ -37,6 +39,8 @@ class LearnerSettings:
                 raise ValueError(f"{name} must be finite and > 0, got {value!r}")
         if self.traces_kept < 1:
             raise ValueError(f"traces_kept must be >= 1, got {self.traces_kept!r}")
+        if not self.position_limit > 0.0:
+            raise ValueError(f"position_limit must be > 0, got {self.position_limit!r}")
 
     @classmethod
     def from_parameters(cls, parameters: Mapping[str, object]) -> LearnerSettings:
@@ -60,6 +64,8 @@ class LearnerSettings:
             drive_phases=_strings(p, "drive_phases"),
             record_phases=_strings(p, "record_phases"),
             from_first_command=bool(p["demonstration_from_first_command"]),
+            # A parameter file older than position_limit (a run's) lacks it: the default.
+            position_limit=_number({"position_limit": POSITION_LIMIT, **p}, "position_limit"),
         )
 
     @staticmethod

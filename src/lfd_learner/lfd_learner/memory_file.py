@@ -39,7 +39,7 @@ _ARRAYS = {"observations": np.float64, "actions": np.float64, "trajectory": np.i
 _EPOCH = (1980, 1, 1, 0, 0, 0)
 
 
-class MemoryFileError(LfdLearnerError):
+class MemoryFileError(LfdLearnerError, ValueError):
     """A memory file that cannot be read: missing, corrupt, foreign or of another version."""
 
 

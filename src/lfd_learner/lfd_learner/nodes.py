@@ -1,4 +1,5 @@
-"""What the graph's nodes share: every topic's QoS, and spin(), the body of each node's main().
+"""What the graph's nodes share: every topic's QoS, and spin(), the body of each node's main(),
+with exit_with_error for a node that cannot start.
 
 QoS of the topics (the README's topic table):
     odom, ball     in lockstep the simulator's writers keep all (STATE_LOCKSTEP_QOS): a reader
@@ -23,11 +24,16 @@ QoS of the topics (the README's topic table):
 
 from __future__ import annotations
 
+import sys
 from collections.abc import Callable
+from pathlib import Path
+from typing import NoReturn
 
 import rclpy
+from rclpy.exceptions import NameValidationException, ParameterException
 from rclpy.executors import Executor, ExternalShutdownException
 from rclpy.experimental.events_executor import EventsExecutor
+from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 
@@ -46,17 +52,35 @@ VIEW_QOS = QoSProfile(depth=10, reliability=ReliabilityPolicy.BEST_EFFORT)
 REPLAY_CLOCK_QOS = QoSProfile(depth=1, reliability=ReliabilityPolicy.BEST_EFFORT)
 
 
+# What a node refuses to start on: bad parameters, ROS arguments (RCLError from rclpy.init),
+# names or files (a memory file that is not one, a missing initial-conditions file).
+STARTUP_ERRORS = (ValueError, OSError, ParameterException, NameValidationException, _rclpy.RCLError)
+
+
+def exit_with_error(error: Exception) -> NoReturn:
+    """One line naming the problem on stderr, and exit status 1 (no traceback)."""
+    rclpy.try_shutdown()
+    print(f"{Path(sys.argv[0]).name}: error: {' '.join(str(error).split())}", file=sys.stderr)
+    raise SystemExit(1)
+
+
 def spin(node_factory: Callable[[], Node], args: list[str] | None = None,
          executor_type: Callable[[], Executor] = EventsExecutor) -> None:
-    """main() of a node: init, spin until Ctrl-C or shutdown, clean up (ros2/examples style).
+    """main() of a node: init, spin until Ctrl-C or shutdown, clean up (ros2/examples style);
+    a node that cannot start (STARTUP_ERRORS) says why in one line and exits with status 1.
 
     The events executor halves the per-step cost of the lockstep graph (bench/); in rclpy 7.1
     it completes no client futures, so a node that awaits its calls' answers in callbacks
     takes rclpy's SingleThreadedExecutor (executor_type)."""
-    rclpy.init(args=args)
-    node = None
     try:
+        rclpy.init(args=args)
         node = node_factory()
+    except KeyboardInterrupt:
+        rclpy.try_shutdown()
+        return
+    except STARTUP_ERRORS as error:
+        exit_with_error(error)
+    try:
         # The events executor's spin() of rclpy 7.1 stops serving callbacks here, spin_once()
         # does not.
         executor = executor_type()
@@ -66,6 +90,5 @@ def spin(node_factory: Callable[[], Node], args: list[str] | None = None,
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     finally:
-        if node is not None:
-            node.destroy_node()
+        node.destroy_node()
         rclpy.try_shutdown()

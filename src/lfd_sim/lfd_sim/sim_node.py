@@ -21,7 +21,7 @@ refused with the reason.
 
 from __future__ import annotations
 
-from dataclasses import replace
+from dataclasses import asdict, replace
 from pathlib import Path
 
 from geometry_msgs.msg import PoseStamped, Twist, TwistStamped
@@ -29,6 +29,7 @@ from lfd_learner.command import STOP, Command
 from lfd_learner.geometry import quaternion_from_yaw
 from lfd_learner.messages import set_time, to_time
 from lfd_learner.nodes import COMMAND_QOS, EVENT_QOS, STATE_LOCKSTEP_QOS, STATE_REALTIME_QOS, spin
+from lfd_learner.parameters import declare, declare_shared
 from lfd_learner.serialized import command_from_data
 from nav_msgs.msg import Odometry
 from rclpy.node import Node
@@ -50,10 +51,17 @@ from lfd_sim.world import (
 
 PHASES = ("train", "critique", "test", "teacher")
 _IDLE_CLOCK_PERIOD = 0.1  # s of wall time
-_WORLD_PARAMETERS = {
-    "control_rate": 25.0, "v_max": 2.0, "omega_max": 3.0, "v_dot_max": 3.0, "omega_dot_max": 7.0,
-    "alpha": 0.99, "ball_speed_max": 2.5, "x_min": 0.0, "x_max": 5.0, "y_min": -5.0, "y_max": 5.0,
-    "success_distance": 0.3, "time_limit": 6.0,
+_WORLD_PARAMETERS = {  # beside declare_shared's; WorldConfig checks how they fit together
+    "alpha": (0.99, "Eq. 7: the ball's velocity decays by this once per step",
+              {"at_least": 0.0, "at_most": 1.0}),
+    "ball_speed_max": (2.5, "m/s: initial ball speeds above this are refused", {"above": 0.0}),
+    "x_min": (0.0, "m: the world's bounds, in the odom frame", {}),
+    "x_max": (5.0, "m", {}),
+    "y_min": (-5.0, "m", {}),
+    "y_max": (5.0, "m", {}),
+    "success_distance": (0.3, "m: success when the robot comes this close to the ball",
+                         {"above": 0.0}),
+    "time_limit": (6.0, "s: failure when an episode lasts this long", {"above": 0.0}),
 }
 
 
@@ -88,23 +96,28 @@ class StateMessages:
 class SimulatorNode(Node):
     def __init__(self) -> None:
         super().__init__("simulator")
-        parameters = {name: self.declare_parameter(name, default).value
-                      for name, default in _WORLD_PARAMETERS.items()}
-        self.config = WorldConfig.from_parameters(parameters)
+        rate, limits, self.stamped_cmd = declare_shared(self)
+        parameters = {name: declare(self, name, default, description, **bound)
+                      for name, (default, description, bound) in _WORLD_PARAMETERS.items()}
+        self.config = WorldConfig.from_parameters(
+            {**parameters, **asdict(limits), "control_rate": rate})
         self.dt_ns = round(self.config.dt * 1e9)
         self.world = World(self.config)
-        sets_file = Path(self.declare_parameter("initial_conditions", "config/initial_conditions.csv").value)
+        sets_file = Path(declare(self, "initial_conditions", "config/initial_conditions.csv",
+                                 "the stored initial-condition sets (CSV)"))
         self.sets = initial_conditions.load(sets_file)
-        self.clock_mode = self.declare_parameter("clock_mode", "realtime").value
-        if self.clock_mode not in ("realtime", "lockstep"):
-            raise ValueError(f"clock_mode must be 'realtime' or 'lockstep', got {self.clock_mode!r}")
+        self.clock_mode = declare(self, "clock_mode", "realtime", "step on the wall clock "
+                                  "(realtime) or at each command, publishing /clock (lockstep)",
+                                  choices=("realtime", "lockstep"))
         self.lockstep = self.clock_mode == "lockstep"
-        self.lockstep_timeout = self.declare_parameter("lockstep_timeout", 1.0).value
-        self.cmd_timeout_ns = round(self.declare_parameter("cmd_timeout", 0.5).value * 1e9)
-        self.stamped_cmd = self.declare_parameter("stamped_cmd", False).value
-        self.reset_gap_ns = round(self.declare_parameter("reset_gap", 1.0).value * 1e9)
-        odom_frame = self.declare_parameter("odom_frame", "odom").value
-        base_frame = self.declare_parameter("base_frame", "base_link").value
+        self.lockstep_timeout = declare(self, "lockstep_timeout", 1.0, "s of wall time to wait "
+                                        "for a step's command in lockstep", above=0.0)
+        self.cmd_timeout_ns = round(declare(self, "cmd_timeout", 0.5, "s: a command older than "
+                                            "this is dropped in real time", above=0.0) * 1e9)
+        self.reset_gap_ns = round(declare(self, "reset_gap", 1.0, "s of sim time between one "
+                                          "episode's end and the next one's start", above=0.0) * 1e9)
+        odom_frame = declare(self, "odom_frame", "odom", "frame of odometry and ball poses")
+        base_frame = declare(self, "base_frame", "base_link", "the robot's frame")
         self._messages = StateMessages(odom_frame, base_frame)
 
         self.episode: EpisodeInfo | None = None

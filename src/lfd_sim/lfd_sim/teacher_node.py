@@ -10,16 +10,24 @@ from __future__ import annotations
 
 from lfd_learner.controller_node import ControllerNode
 from lfd_learner.nodes import spin
+from lfd_learner.parameters import declare
 
 from lfd_sim.teacher import TeacherPolicy, TeacherRules
+
+_RULES = {  # lfd_sim/teacher.py
+    "k_phi": ("rad/s of turn per rad of ball bearing", {"at_least": 0.0}),
+    "k_phi_dot": ("s: rad/s of turn per rad/s of bearing drift", {"at_least": 0.0}),
+    "phi_drive": ("rad: beyond this bearing, turn in place", {"above": 0.0}),
+    "d_slow": ("m: slow down within this distance of the ball", {"above": 0.0}),
+}
 
 
 class TeacherNode(ControllerNode):
     def __init__(self) -> None:
         super().__init__("teacher", drive_phases=["train", "teacher"], record_phases=[])
         defaults = TeacherRules()
-        parameters = {name: self.declare_parameter(name, getattr(defaults, name)).value
-                      for name in TeacherRules.__dataclass_fields__}
+        parameters = {name: declare(self, name, getattr(defaults, name), description, **bound)
+                      for name, (description, bound) in _RULES.items()}
         rules = TeacherRules.from_parameters(parameters)
         self.controller.policy = TeacherPolicy(rules, self.limits, self.dt)
 
