@@ -131,7 +131,8 @@ def episode_messages(episode_id: int, steps: int) -> list[tuple[str, object]]:
 def critic_rate(episodes: int, steps: int, first_id: int, log_dir: Path) -> float:
     """Steps per second the critic node assembled complete records of a burst of episodes at."""
     critic = node_process("lfd_critic", "critic", log_dir=log_dir, arguments=ros_arguments(
-        parameters={"critique_log": str(log_dir / "critiques.jsonl")}, node_name="critic")).start()
+        parameters={"critique_log": str(log_dir / "critiques.jsonl"),
+                    "episode_dir": str(log_dir / f"episodes-{first_id}")}, node_name="critic")).start()
     context = rclpy.Context()
     rclpy.init(context=context)
     node = Node("bench_world", context=context)

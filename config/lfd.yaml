@@ -109,6 +109,11 @@ critic:
     learner_timeout: 5.0
     # Every accepted critique is appended here (JSON Lines, lfd_critic/critique_log.py).
     critique_log: ~/.ros/lfd/critiques.jsonl
+    # The complete episodes, with their critique labels, are kept here (one file each, the most
+    # recent max_episodes; lfd_critic/episode_archive.py), so that a critic restarted after a
+    # crash still serves them and takes their critique while the learner holds their traces.
+    # Empty: not kept.
+    episode_dir: ~/.ros/lfd/episodes
 
 # The critique page (lfd_critic/page_node.py): a person's browser critique, demonstration marks
 # and stop button, through the critic's and learner's interfaces only.

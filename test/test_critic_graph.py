@@ -118,7 +118,7 @@ def graph(tmp_path_factory: pytest.TempPathFactory) -> Iterator[Graph]:
         start(processes, "lfd_sim", "teacher", directory, **lockstep)
         start(processes, "lfd_learner", "learner", directory, memory_file=str(memory_file), **lockstep)
         start(processes, "lfd_critic", "critic", directory, critique_log=str(log_file), use_sim_time=True,
-              learner_timeout=TIMEOUT)
+              learner_timeout=TIMEOUT, episode_dir=str(directory / "episodes"))
         with spinning_node("critic_graph_test") as node:
             graph = Graph(node, processes, memory_file, log_file, directory)
             node.create_subscription(EpisodeEvent, "lfd/episode", lambda m: m.event == EpisodeEvent.END

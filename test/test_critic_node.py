@@ -5,6 +5,8 @@ no learner to apply it (or a bad one) changes nothing."""
 from __future__ import annotations
 
 import math
+import os
+import signal
 import threading
 from collections.abc import Iterator
 from dataclasses import dataclass
@@ -14,7 +16,7 @@ import numpy as np
 import pytest
 from critic_records import DT_NS, decisions_at
 from geometry_msgs.msg import PoseStamped
-from lfd_experiment.graph import node_process, ros_arguments
+from lfd_experiment.graph import NodeProcess, node_process, ros_arguments
 from lfd_learner.geometry import quaternion_from_yaw, yaw_from_quaternion
 from lfd_learner.messages import decision_msg, to_ns, to_time
 from lfd_learner.nodes import EVENT_QOS
@@ -91,13 +93,20 @@ def log_path(tmp_path: Path) -> Path:
     return tmp_path / "critiques.jsonl"
 
 
+def start_critic(node_processes: list, tmp_path: Path, log_path: Path, name: str = "critic") -> NodeProcess:
+    """A critic with no learner to answer it (unless a test serves /nobody/apply_critique)."""
+    parameters = {"critique_log": str(log_path), "learner_service": "/nobody/apply_critique",
+                  "learner_timeout": 1.0, "episode_dir": str(tmp_path / "episodes")}
+    arguments = ros_arguments([REPO / "config" / "lfd.yaml"], parameters, node_name="critic")
+    process = node_process("lfd_critic", "critic", arguments=arguments, log_dir=tmp_path, name=name)
+    node_processes.append(process.start())
+    return process
+
+
 @pytest.fixture
 def world(node_processes: list, tmp_path: Path, log_path: Path) -> Iterator[World]:
     """A critic with no learner to answer it, and the publishers that feed it."""
-    parameters = {"critique_log": str(log_path), "learner_service": "/nobody/apply_critique",
-                  "learner_timeout": 1.0}
-    arguments = ros_arguments([REPO / "config" / "lfd.yaml"], parameters, node_name="critic")
-    node_processes.append(node_process("lfd_critic", "critic", arguments=arguments, log_dir=tmp_path).start())
+    start_critic(node_processes, tmp_path, log_path)
     with spinning_node("critic_test") as node:
         world = World(node, node.create_publisher(EpisodeEvent, "lfd/episode", EVENT_QOS),
                       node.create_publisher(Odometry, "odom", DEEP),
@@ -225,3 +234,52 @@ def test_a_critique_nobody_can_apply_changes_nothing(world: World, log_path: Pat
     wait_for(lambda: received, 2.0)
     assert received == []
     assert all(math.isnan(g) for g in get_episode(world, 4).g)
+
+
+def test_a_restarted_critic_keeps_its_episodes_and_their_labels(
+        world: World, node_processes: list, tmp_path: Path, log_path: Path) -> None:
+    """Issue 13: a critique with a time of 1.8e299 s killed the critic (an OverflowError), which
+    lost every episode it held; restarted, it refused them all ("0 of N states"). Now it refuses
+    the critique and stays up, and a critic killed and restarted serves the episodes it had,
+    with their labels, and takes their critique."""
+    world.episode(6, steps=30)
+    assert wait_for(lambda: complete(world, 6), TIMEOUT)
+
+    def applied(request: ApplyCritique.Request, response: ApplyCritique.Response) -> ApplyCritique.Response:
+        response.success, response.memory_revision = True, 3
+        response.datapoint, response.group, response.m_before, response.m_after = [7], [0], [1.0], [1.5]
+        return response
+
+    with spinning_node("learner_stand_in") as learner:
+        learner.create_service(ApplyCritique, "/nobody/apply_critique", applied)
+        huge = critique(world, 6, (0.0, 1.8e299, 0.0))
+        assert not huge.success and "outside the episode" in huge.message
+        assert wait_for(lambda: critique(world, 6, (0.2, 0.6, 0.0)).success, TIMEOUT)
+        before = get_episode(world, 6)
+        assert [g for g in before.g if not math.isnan(g)] == [0.0] * 10
+        first = node_processes[-1]
+        os.killpg(first.pid, signal.SIGKILL)
+        start_critic(node_processes, tmp_path, log_path, name="critic-again")
+        # Clients made now, asked until they answer: a request can go to the dead critic, which
+        # discovery lists for a while, or reach the new one before it matched the client.
+        get_client = world.node.create_client(GetEpisode, "/critic/get_episode")
+        critique_client = world.node.create_client(Critique, "/critic/critique")
+        list_client = world.node.create_client(ListEpisodes, "/critic/list_episodes")
+
+        def answer(client: object, request: object) -> object | None:
+            try:
+                return call_service(client, request, 3.0)
+            except TimeoutError:
+                return None
+
+        after = wait_for(lambda: answer(get_client, GetEpisode.Request(episode_id=6)), 3 * TIMEOUT)
+        assert after is not None and after.success, "the restarted critic does not serve episode 6"
+        assert after.robot_path == before.robot_path and after.ball_path == before.ball_path
+        assert after.decisions == before.decisions and after.episode == before.episode
+        assert np.array_equal(after.g, before.g, equal_nan=True)
+        good = Critique.Request(episode_id=6, source="test",
+                                ranges=[CritiqueRange(start=0.6, end=0.8, g=1.0)])
+        assert wait_for(lambda: answer(critique_client, good), TIMEOUT).success
+    assert [e.episode_id for e in wait_for(lambda: answer(list_client, ListEpisodes.Request()),
+                                           TIMEOUT).episodes] == [6]
+    assert "restored 1 episodes" in (tmp_path / "critic-again.log").read_text()

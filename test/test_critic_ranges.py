@@ -79,6 +79,9 @@ def test_steps_are_found_by_stamp_not_by_index() -> None:
     ([CritiqueRange(1.2, 0.8, 0.0)], "start must be before end"),
     ([CritiqueRange(-0.04, 0.8, 0.0)], "outside the episode, which lasts 2 s"),
     ([CritiqueRange(1.0, 2.04, 0.0)], "outside the episode"),
+    ([CritiqueRange(0.0, 1.8e299, 0.0)], "outside the episode"),  # issue 13: an OverflowError
+    ([CritiqueRange(1.7e308, 1.6e308, 0.0)], "outside the episode"),
+    ([CritiqueRange(-1e300, 0.5, 1.0)], "outside the episode"),
     ([CritiqueRange(0.0, 1.0, 0.0), CritiqueRange(0.96, 1.5, 1.0)], "overlap with different labels"),
     ([CritiqueRange(0.5, 0.7, 0.0), CritiqueRange(0.0, 2.0, 0.5)], "overlap with different labels"),
     ([CritiqueRange(0.0, 0.5, 0.0), CritiqueRange(0.01, 0.03, 0.0)], "covers no step"),

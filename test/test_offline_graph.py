@@ -100,7 +100,7 @@ def session(tmp_path_factory: pytest.TempPathFactory) -> Session:
         _start(processes, directory, "lfd_sim", "teacher", stamped_cmd=True, use_sim_time=True)
         _start_learner(processes, directory, memory_file)
         _start(processes, directory, "lfd_critic", "critic",
-               critique_log=str(directory / "critiques.jsonl"))
+               critique_log=str(directory / "critiques.jsonl"), episode_dir="")
         # On sim time, as one records a graph on sim time (the log times are then sim time).
         recorder = _start(processes, directory, "lfd_bag", "recorder", output=str(bag),
                           use_sim_time=True, topics=list(RECORDED))

@@ -19,6 +19,12 @@ Serves:
                      learner_timeout, the learner refusing) changes nothing: not logged, not
                      published, and the learner is not called unless the ranges were valid.
 
+Restarts. Each episode, once complete, is kept in episode_dir (episode_archive.py), and again
+with its labels after each critique; a critic that starts reads them back, so that it serves,
+draws and takes critiques of the episodes it had before a crash (the learner must still hold
+their traces: it keeps those of its last traces_kept drives while it runs). An episode running
+when the critic stopped is not complete, and is refused as such.
+
 Executors. The critique callback waits for the learner's answer. The node's own callbacks run
 on the events executor (lfd_learner.nodes.spin), which drains messages about five
 times as fast as rclpy's MultiThreadedExecutor (bench/bench_critic.py: about 4600 against 800
@@ -52,6 +58,7 @@ from rclpy.qos import QoSProfile, ReliabilityPolicy
 
 from lfd_critic.critique_log import CritiqueEntry, CritiqueLog
 from lfd_critic.episode import DECISION_PHASES, EpisodeError, EpisodeStore
+from lfd_critic.episode_archive import ArchivedEpisode, EpisodeArchive
 from lfd_critic.errors import LfdCriticError
 from lfd_critic.messages import (
     fill_get_episode,
@@ -126,8 +133,20 @@ class CriticNode(Node):
                                        "service and its answer", above=0.0)
         log_path = Path(declare(self, "critique_log", "~/.ros/lfd/critiques.jsonl",
                                 "every accepted critique is appended here (JSON Lines)"))
+        episode_dir = declare(self, "episode_dir", "~/.ros/lfd/episodes", "the complete episodes "
+                              "are kept here, for a restarted critic (empty: not kept)")
 
         self.store = EpisodeStore(max_episodes, phases)
+        self.archive = None
+        if episode_dir:
+            self.archive = EpisodeArchive(Path(episode_dir).expanduser(), max_episodes)
+            episodes, problems = self.archive.load()
+            for episode in episodes:
+                self.store.restore(episode.record, episode.frame_id, episode.memory_revisions,
+                                   episode.labels)
+            for problem in problems:
+                self.get_logger().warning(f"not restored: {problem}")
+            self.get_logger().info(f"restored {len(episodes)} episodes from {self.archive.directory}")
         self.log = CritiqueLog(log_path.expanduser())
         inputs = QoSProfile(depth=depth, reliability=ReliabilityPolicy.RELIABLE)
         self.create_subscription(EpisodeEvent, "lfd/episode", self._on_episode, EVENT_QOS)
@@ -155,15 +174,34 @@ class CriticNode(Node):
             self.store.start(info)
         else:
             self.store.end(info)
+        self._archive_completed()
 
     def _on_odometry(self, data: bytes) -> None:
         self.store.add_odometry(odometry_from_data(data))
+        self._archive_completed()
 
     def _on_ball(self, data: bytes) -> None:
         self.store.add_ball(ball_from_data(data))
+        self._archive_completed()
 
     def _on_decision(self, data: bytes) -> None:
         self.store.add_decision(*decision_from_data(data))
+        self._archive_completed()
+
+    def _archive_completed(self) -> None:
+        for episode_id in self.store.completed():
+            self._archive(episode_id)
+
+    def _archive(self, episode_id: int) -> None:
+        if self.archive is None:
+            return
+        store = self.store
+        try:
+            self.archive.save(ArchivedEpisode(store.record(episode_id), store.frame_id(episode_id),
+                                              store.memory_revisions(episode_id), store.labels(episode_id)))
+        except (OSError, EpisodeError) as error:
+            self.get_logger().error(f"episode {episode_id} not kept in {self.archive.directory}: {error}",
+                                    throttle_duration_sec=5.0)
 
     # Services -----------------------------------------------------------------------------
 
@@ -201,6 +239,7 @@ class CriticNode(Node):
             return response
 
         self.store.set_labels(episode_id, steps, labels)
+        self._archive(episode_id)
         response.steps_bad = sum(g < 1.0 for g in labels)
         response.steps_good = len(labels) - response.steps_bad
         response.datapoints_updated = len(answer.datapoint)

@@ -32,6 +32,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 from lfd_learner.controller import Step
+from lfd_learner.geometry import Pose2D
 from lfd_learner.inputs import BallPose, FrameError, Odometry, pair
 from lfd_sim.world import EpisodeInfo, InitialCondition, Outcome
 
@@ -105,6 +106,7 @@ class _Episode:
     balls: dict[int, BallPose] = field(default_factory=dict)
     decisions: dict[int, tuple[Step, int]] = field(default_factory=dict)  # by stamp: step, memory revision
     labels: dict[int, float] = field(default_factory=dict)  # by step index
+    completed: bool = False  # reported by EpisodeStore.completed() (or restored complete)
 
     def holds(self, stamp_ns: int) -> bool:
         end = self.info.end_ns
@@ -127,6 +129,9 @@ class _Episode:
         if info.end_ns is None:
             return f"episode {info.episode_id} is still running"
         expected, states = info.steps + 1, len(self.state_stamps())
+        if not states:
+            return (f"episode {info.episode_id} ended, but the critic received none of its {expected} "
+                    "states (it started, or restarted, after the episode ran)")
         if states != expected:
             return f"episode {info.episode_id} is not completely received: {states} of {expected} states"
         decisions = len(self.decision_steps())
@@ -147,6 +152,7 @@ class EpisodeStore:
         self._episodes: OrderedDict[int, _Episode] = OrderedDict()  # oldest first
         self._pending_inputs: dict[tuple[bool, int], Odometry | BallPose] = {}  # (is odometry, stamp)
         self._pending_decisions: list[tuple[int, Step, int]] = []
+        self._touched: set[int] = set()  # episodes changed since completed() was last asked
 
     # Events -------------------------------------------------------------------------------
 
@@ -164,6 +170,7 @@ class EpisodeStore:
         for item in pending.values():  # the rest, stamped before this start, is in no episode
             if episode.holds(item.stamp_ns):
                 episode.add_input(item)
+        self._touched.add(info.episode_id)
         decisions, self._pending_decisions = self._pending_decisions, []
         for episode_id, step, revision in decisions:
             self.add_decision(episode_id, step, revision)
@@ -179,6 +186,38 @@ class EpisodeStore:
         for items in (episode.odometry, episode.balls):
             for stamp in [s for s in items if s > info.end_ns]:
                 self._pend(items.pop(stamp))
+        self._touched.add(info.episode_id)
+
+    def restore(self, record: EpisodeRecord, frame_id: str, memory_revisions: Sequence[int],
+                labels: np.ndarray) -> None:
+        """An episode the critic had before it restarted (episode_archive.py), complete, with
+        its labels; the newest of those kept if more than max_episodes are restored."""
+        info = EpisodeInfo(record.episode_id, record.phase, record.initial, record.start_ns,
+                           record.end_ns, record.outcome, record.steps)
+        self.start(EpisodeInfo(info.episode_id, info.phase, info.initial, info.start_ns))
+        episode = self._episodes[info.episode_id]
+        episode.info = info
+        for stamp, (x, y, theta), (ball_x, ball_y) in zip(record.stamps_ns.tolist(), record.robot.tolist(),
+                                                          record.ball.tolist(), strict=True):
+            episode.odometry[stamp] = Odometry(stamp, frame_id, "", Pose2D(x, y, theta))
+            episode.balls[stamp] = BallPose(stamp, frame_id, ball_x, ball_y)
+        episode.decisions = {step.stamp_ns: (step, revision)
+                             for step, revision in zip(record.decisions, memory_revisions, strict=True)}
+        episode.labels = {step.index: float(g) for step, g in zip(record.decisions, labels, strict=True)
+                          if not math.isnan(g)}
+        episode.completed = True
+
+    def completed(self) -> list[int]:
+        """The episodes that became complete since this was last asked (each reported once)."""
+        done = []
+        for episode_id in self._touched:
+            episode = self._episodes.get(episode_id)
+            if (episode is not None and not episode.completed
+                    and episode.missing(self.decision_phases) is None):
+                episode.completed = True
+                done.append(episode_id)
+        self._touched.clear()
+        return done
 
     # Messages -----------------------------------------------------------------------------
 
@@ -192,6 +231,8 @@ class EpisodeStore:
         for episode in reversed(self._episodes.values()):
             if episode.holds(item.stamp_ns):
                 episode.add_input(item)
+                if episode.info.end_ns is not None:
+                    self._touched.add(episode.info.episode_id)
                 return
         self._pend(item)
 
@@ -207,6 +248,8 @@ class EpisodeStore:
         episode = self._episodes.get(episode_id)
         if episode is not None and step.stamp_ns >= episode.info.start_ns:
             episode.decisions[step.stamp_ns] = (step, memory_revision)
+            if episode.info.end_ns is not None:
+                self._touched.add(episode_id)
             return
         self._pending_decisions.append((episode_id, step, memory_revision))
         del self._pending_decisions[:-_PENDING]

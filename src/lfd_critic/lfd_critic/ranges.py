@@ -56,6 +56,10 @@ def check_ranges(ranges: Sequence[CritiqueRange], duration_ns: int) -> None:
             raise RangeError(f"range {r}: times and label must be finite numbers")
         if not 0.0 <= r.g <= 1.0:
             raise RangeError(f"range {r}: label g must be in [0, 1] (0 bad, 1 good)")
+        # Bounded by the episode before they are turned into nanoseconds: a time of 1.8e299 s
+        # or more does not fit a float once in ns (OverflowError).
+        if not all(-1.0 <= t <= duration_ns / 1e9 + 1.0 for t in (r.start, r.end)):
+            raise RangeError(f"range {r} is outside the episode, which lasts {duration_ns / 1e9:g} s")
         if seconds_to_ns(r.start) >= seconds_to_ns(r.end):
             raise RangeError(f"range {r}: start must be before end")
         if seconds_to_ns(r.start) < 0 or seconds_to_ns(r.end) > duration_ns:

@@ -27,7 +27,8 @@ from lfd_learner.parameter_file import ParameterFileError, node_parameters
 from lfd_experiment.errors import LfdExperimentError
 
 WORLD_SECTIONS = ("/**", "simulator", "oracle")  # the task itself: the same for every method
-RUN_PARAMETERS = ("memory_file", "critique_log", "initial_conditions", "use_sim_time", "output")
+RUN_PARAMETERS = ("memory_file", "critique_log", "episode_dir", "initial_conditions", "use_sim_time",
+                  "output")
 
 
 class ConfigurationError(LfdExperimentError, ValueError):

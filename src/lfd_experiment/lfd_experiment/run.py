@@ -77,7 +77,8 @@ def run_parameters(spec: RunSpec, directory: Path) -> Path:
                       "initial_conditions": str(directory / "initial_conditions.csv")},
         "teacher": sim_time,
         "learner": {**sim_time, "memory_file": str(directory / "memory.npz")},
-        "critic": {**sim_time, "critique_log": str(directory / "critiques.jsonl")},
+        "critic": {**sim_time, "critique_log": str(directory / "critiques.jsonl"),
+                   "episode_dir": str(directory / "episodes")},
         "recorder": sim_time,
     }.items():
         overrides.setdefault(section, {}).update(values)
