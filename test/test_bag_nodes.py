@@ -430,9 +430,9 @@ def test_player_in_sent_order_replays_by_publish_time(
 
 @pytest.mark.parametrize(("parameters", "reason"), [
     ({}, "parameter bag"),
-    ({"message_order": "random"}, "message_order must be received or sent"),
+    ({"message_order": "random"}, "parameter message_order: must be one of received, sent"),
     ({"topics": ["/not/recorded"]}, "has no topics ['/not/recorded']"),
-    ({"rate": -1.0}, "rate must be 0"),
+    ({"rate": -1.0}, "parameter rate: must be >= 0"),
 ])
 def test_player_refuses_what_it_cannot_replay(
     node_processes: list, tmp_path: Path, parameters: dict[str, Any], reason: str

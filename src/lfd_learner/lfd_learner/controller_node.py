@@ -54,6 +54,7 @@ from lfd_learner.messages import (
 )
 from lfd_learner.nodes import COMMAND_QOS, EVENT_QOS, INPUT_QOS
 from lfd_learner.parameters import declare, declare_shared
+from lfd_learner.publishing import HeldPublisher
 from lfd_learner.serialized import ball_from_data, odometry_from_data
 from lfd_msgs.msg import EpisodeEvent
 
@@ -95,7 +96,7 @@ class ControllerNode(Node):
         self._unseen_logged = False  # an episode it took no step of was logged
 
         self._cmd_type = TwistStamped if self.stamped_cmd else Twist
-        self.cmd_publisher = self.create_publisher(self._cmd_type, "cmd_vel", COMMAND_QOS)
+        self.cmd_publisher = HeldPublisher(self, self._cmd_type, "cmd_vel", COMMAND_QOS)
         # One command message, refilled at every send (rclpy serializes it as it publishes):
         # building the message objects anew took most of a step's time before the publish.
         self._cmd = self._cmd_type()

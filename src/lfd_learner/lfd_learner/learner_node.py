@@ -48,6 +48,7 @@ from lfd_learner.memory_file import MemoryFileError, load_memory, save_memory
 from lfd_learner.messages import decision_msg, set_time, to_time
 from lfd_learner.nodes import COMMAND_QOS, DECISION_QOS, EVENT_QOS, STATUS_QOS, spin
 from lfd_learner.parameters import declare
+from lfd_learner.publishing import HeldPublisher
 from lfd_learner.serialized import command_from_data
 from lfd_msgs.msg import Decision, DemonstrationEvent, EpisodeEvent, MemoryStatus
 from lfd_msgs.srv import ApplyCritique
@@ -109,7 +110,7 @@ class LearnerNode(ControllerNode):
         self._marked: MarkedDemonstration | None = None
         self._marked_timer = None
 
-        self.decision_publisher = self.create_publisher(Decision, "lfd/decision", DECISION_QOS)
+        self.decision_publisher = HeldPublisher(self, Decision, "lfd/decision", DECISION_QOS)
         self._decision = Decision()  # refilled at every step (messages.decision_msg)
         self.status_publisher = self.create_publisher(MemoryStatus, "lfd/memory", STATUS_QOS)
         # Raw: the commands on cmd_vel are decoded only when they can be a demonstration's, not

@@ -30,6 +30,7 @@ from lfd_learner.geometry import quaternion_from_yaw
 from lfd_learner.messages import set_time, to_time
 from lfd_learner.nodes import COMMAND_QOS, EVENT_QOS, STATE_LOCKSTEP_QOS, STATE_REALTIME_QOS, spin
 from lfd_learner.parameters import declare, declare_shared
+from lfd_learner.publishing import HeldPublisher
 from lfd_learner.serialized import command_from_data
 from nav_msgs.msg import Odometry
 from rclpy.node import Node
@@ -133,15 +134,15 @@ class SimulatorNode(Node):
         # In lockstep every subscriber gets every state, however far behind it is; in real
         # time, like a base driver, the newest states.
         state_qos = STATE_LOCKSTEP_QOS if self.lockstep else STATE_REALTIME_QOS
-        self.odom_publisher = self.create_publisher(Odometry, "odom", state_qos)
-        self.ball_publisher = self.create_publisher(PoseStamped, "ball", state_qos)
+        self.odom_publisher = HeldPublisher(self, Odometry, "odom", state_qos)
+        self.ball_publisher = HeldPublisher(self, PoseStamped, "ball", state_qos)
         self.episode_publisher = self.create_publisher(EpisodeEvent, "lfd/episode", EVENT_QOS)
         # Raw: a command is read from its bytes (lfd_learner.messages), faster than rclpy builds it.
         self.create_subscription(TwistStamped if self.stamped_cmd else Twist, "cmd_vel",
                                  self._on_command, COMMAND_QOS, raw=True)
         self.create_service(Reset, "~/reset", self._on_reset)
         if self.lockstep:
-            self.clock_publisher = self.create_publisher(Clock, "/clock", state_qos)
+            self.clock_publisher = HeldPublisher(self, Clock, "/clock", state_qos)
             self._publish_clock()
             # Between steps the clock stands still; say what time it is to nodes that join then.
             self.create_timer(_IDLE_CLOCK_PERIOD, self._publish_clock)
@@ -194,6 +195,8 @@ class SimulatorNode(Node):
         self._step(self._command, now)
 
     def _on_lockstep_timeout(self) -> None:
+        if self.odom_publisher.held or self.ball_publisher.held:
+            return  # the state has not gone out: no controller could have answered it yet
         if self.episode is not None and not self._fresh_command:
             self.get_logger().warning(
                 f"no command for step at t={self._stamp_ns / 1e9:.3f} s after "
