@@ -73,19 +73,34 @@ def test_the_report_is_recomputed_from_the_bag(runs: tuple[Path, Path]) -> None:
     assert len(critiques) == len(logged)
 
 
-def test_ctrl_c_stops_the_run_cleanly_and_keeps_what_was_done(tmp_path: Path) -> None:
-    """Started as a shell starts a background job, with SIGINT ignored: SIGINT still stops it."""
+def started_run(tmp_path: Path, episodes: int) -> subprocess.Popen:
+    """A ros run, started as a shell starts a background job (SIGINT ignored), once it has done
+    this many episodes."""
     process = subprocess.Popen(experiment("run", "--runs", str(tmp_path), "--mode", "ros", "--name", "cut"),
                                cwd=REPO, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
                                preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_IGN))
     log = tmp_path / "cut" / "episodes.jsonl"
+    deadline = time.monotonic() + 120
+    while time.monotonic() < deadline and (not log.exists() or len(log.read_text().splitlines()) < episodes):
+        time.sleep(0.2)
+    return process
+
+
+def nodes_of(tmp_path: Path) -> str:
+    """The processes whose command line names the run's directory: its nodes."""
+    return subprocess.run(["pgrep", "-f", str(tmp_path)], capture_output=True, text=True).stdout
+
+
+@pytest.mark.parametrize("sig", [signal.SIGINT, signal.SIGTERM], ids=["SIGINT", "SIGTERM"])
+def test_ctrl_c_stops_the_run_cleanly_and_keeps_what_was_done(tmp_path: Path, sig: signal.Signals) -> None:
+    """SIGINT, though the run was started with it ignored; and SIGTERM, what `timeout`, a CI
+    limit or a service manager sends (issue 13: it left the five nodes running)."""
+    log = tmp_path / "cut" / "episodes.jsonl"
+    process = started_run(tmp_path, 10)
     try:
-        deadline = time.monotonic() + 120
-        while time.monotonic() < deadline and (not log.exists() or len(log.read_text().splitlines()) < 10):
-            time.sleep(0.2)
-        process.send_signal(signal.SIGINT)
+        process.send_signal(sig)
         output, _ = process.communicate(timeout=60)
-        leftover = subprocess.run(["pgrep", "-f", str(tmp_path)], capture_output=True, text=True).stdout
+        leftover = nodes_of(tmp_path)
     finally:  # whatever failed, no node of this run goes on to disturb the other tests
         process.kill()
         subprocess.run(["pkill", "-KILL", "-f", str(tmp_path)])
@@ -98,3 +113,39 @@ def test_ctrl_c_stops_the_run_cleanly_and_keeps_what_was_done(tmp_path: Path) ->
     assert len([m for m in bag if m.message.event == 1]) >= len(done)
     assert leftover == "", f"nodes of the run still running: {leftover}"
     assert os.path.exists(tmp_path / "cut" / "memory.npz")
+
+
+def test_the_nodes_of_a_killed_run_stop_with_it(tmp_path: Path) -> None:
+    """Issue 13: after a kill -9 of `experiment run` its five nodes ran on, on the DDS domain of
+    the next run. They stop with it (a parent-death signal), the recorder closing its bag."""
+    process = started_run(tmp_path, 3)
+    try:
+        nodes = set(nodes_of(tmp_path).split()) - {str(process.pid)}
+        assert len(nodes) == 5, "the run's five nodes are not running"
+        process.kill()
+        process.wait(timeout=10)
+        deadline = time.monotonic() + 30
+        while nodes_of(tmp_path) and time.monotonic() < deadline:
+            time.sleep(0.2)
+        leftover = nodes_of(tmp_path)
+    finally:
+        subprocess.run(["pkill", "-KILL", "-f", str(tmp_path)])
+    assert leftover == "", f"nodes of the killed run still running: {leftover}"
+    bag = read_messages(tmp_path / "cut" / "bag", topics=["/lfd/episode"])
+    assert len([m for m in bag if m.message.event == 1]) >= 3
+
+
+def test_a_failed_run_leaves_latest_where_it_was(tmp_path: Path, runs: tuple[Path, Path]) -> None:
+    """Issue 13: a failed `experiment run` repointed runs/latest at its empty directory."""
+    ros, _ = runs
+    (tmp_path / "latest").symlink_to(ros)
+    broken = tmp_path / "conditions.csv"
+    broken.write_text("set,index\ntest,zero\n")
+    result = subprocess.run(experiment("run", "--runs", str(tmp_path), "--mode", "headless", "--name", "bad",
+                                       "--initial-conditions", str(broken)),
+                            cwd=REPO, capture_output=True, text=True, timeout=120)
+    assert result.returncode == 1 and "Traceback" not in result.stderr, result.stderr
+    (error,) = [line for line in result.stderr.splitlines() if "error" in line]  # one line
+    assert error.startswith("experiment run: error: ") and "initial_conditions.csv: col" in error
+    assert (tmp_path / "bad").is_dir()
+    assert (tmp_path / "latest").resolve() == ros.resolve()

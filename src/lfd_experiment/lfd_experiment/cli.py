@@ -4,7 +4,7 @@
         The protocol (protocol.py) through the ROS graph in lockstep, everything recorded to
         MCAP (ros, the default), or with the same modules and no transport (headless), for one
         method and teacher profile (methods.py; default: the paper's method, the default teacher).
-        Results in runs/<name>/ (run_directory.py); runs/latest points at the newest.
+        Results in runs/<name>/ (run_directory.py); runs/latest points at the newest with results.
     experiment compare --seeds 1 2 3 [--methods NAME ...] [--teachers NAME ...] [--jobs N]
                        [--scheduler tcp://host:port]
         Every (method, teacher, seed) headless, in parallel (pool.py), and the oracle on every
@@ -16,8 +16,11 @@
     experiment report RUN [--bag BAG]
         The figures again, from the run's episodes.jsonl or from the episode events in a bag.
 
-A bad method, teacher, --jobs or scheduler is refused with one line before any run starts.
-Ctrl-C stops a run between episodes and keeps what was done (episodes.jsonl, the bag).
+A bad method, teacher, --jobs or scheduler is refused with one line before any run starts
+(exit status 2); bad files, parameters or a graph that fails with one line too (exit status 1).
+Ctrl-C, or SIGTERM (what `timeout`, a CI limit or a service manager sends), stops a run between
+episodes and keeps what was done (episodes.jsonl, the bag); the nodes of a ros run stop with it,
+and with its process if that is killed (graph.py).
 """
 
 from __future__ import annotations
@@ -41,13 +44,14 @@ from lfd_sim.oracle import OracleConfig
 from tqdm import tqdm
 
 from lfd_experiment.comparison import ConfigurationFigures, sweep_markdown, write_comparison
+from lfd_experiment.graph import GraphError
 from lfd_experiment.headless import HeadlessGraph
 from lfd_experiment.methods import Configuration, ConfigurationError, configuration, load_named, pick
 from lfd_experiment.metrics import EpisodeSummary, summarize
 from lfd_experiment.pool import Pool, PoolError
 from lfd_experiment.protocol import ProtocolConfig
 from lfd_experiment.run import RunResult, RunSpec, oracle_task, run_once, run_parameters, run_task
-from lfd_experiment.run_directory import new_run_directory, read_episode_log
+from lfd_experiment.run_directory import new_run_directory, point_latest, read_episode_log
 from lfd_msgs.msg import EpisodeEvent
 
 
@@ -113,6 +117,7 @@ def command_run(args: argparse.Namespace) -> int:
     print(f"{directory}/report.md")
     if outcome is None:
         return 1
+    point_latest(directory)
     for name, figures in outcome.results.sets.items():
         print(f"{name}: success initial {figures.success['initial']:.1f} %, final "
               f"{figures.success['final']:.1f} %, teacher {figures.success['teacher']:.1f} %")
@@ -196,6 +201,7 @@ def command_compare(args: argparse.Namespace) -> int:
             "wall_time_s": round(wall, 1), **times,
             "speedup": round(times["runs_time_s"] / wall, 2) if wall > 0 else None}
     write_comparison(directory, figures, oracle, info, about, failures)
+    point_latest(directory)
     print(f"{directory}/compare.md")
     print(f"{info['runs']} runs in {wall:.0f} s on {where}; their own times add up to "
           f"{times['runs_time_s']:.0f} s ({times['runs_cpu_s']:.0f} s CPU)"
@@ -230,16 +236,25 @@ def command_sweep(args: argparse.Namespace) -> int:
     write_atomically(directory / "sweep.json", json.dumps(document, indent=2))
     text = sweep_markdown(document, args.seeds)
     write_atomically(directory / "sweep.md", text)
+    point_latest(directory)
     print(f"{directory}/sweep.md")
     print(text)
     return 0
 
 
 def episodes_from_bag(bag: Path) -> list[EpisodeSummary]:
-    """The episodes a recording holds, from their END events in the order they were published."""
-    from lfd_bag.bag_reader import read_messages
+    """The episodes a recording holds, from their END events in the order they were published.
 
-    ends = [m for m in read_messages(bag, topics=["/lfd/episode"]) if m.message.event == EpisodeEvent.END]
+    Raises:
+        ValueError: the bag cannot be read.
+    """
+    from lfd_bag.bag_reader import BagReadError, read_messages
+
+    try:
+        ends = [m for m in read_messages(bag, topics=["/lfd/episode"])
+                if m.message.event == EpisodeEvent.END]
+    except BagReadError as error:
+        raise ValueError(str(error)) from None
     return [EpisodeSummary(m.episode_id, m.phase, m.initial_condition.set, m.initial_condition.index,
                            m.outcome, (to_ns(m.end_stamp) - to_ns(m.start_stamp)) / 1e9)
             for m in (e.message for e in sorted(ends, key=lambda e: e.publish_time_ns))]
@@ -254,8 +269,9 @@ def command_report(args: argparse.Namespace) -> int:
 
 def main(argv: Sequence[str] | None = None) -> int:
     # A shell starts background jobs with SIGINT ignored, and Python leaves it so: Ctrl-C, or
-    # `kill -INT`, must stop a run wherever it was started.
+    # `kill -INT`, must stop a run wherever it was started. SIGTERM stops it the same way.
     signal.signal(signal.SIGINT, signal.default_int_handler)
+    signal.signal(signal.SIGTERM, signal.default_int_handler)
     argv = list(sys.argv[1:] if argv is None else argv)
     common = argparse.ArgumentParser(add_help=False)
     common.add_argument("--runs", type=Path, default=Path("runs"), help="where runs are kept")
@@ -299,6 +315,12 @@ def main(argv: Sequence[str] | None = None) -> int:
     except (ConfigurationError, PoolError) as error:
         print(f"experiment: {error}", file=sys.stderr)
         return 2
+    except (OSError, ValueError, GraphError) as error:  # files, parameters, bags, nodes
+        print(f"experiment {args.command}: error: {error}", file=sys.stderr)
+        return 1
+    except KeyboardInterrupt:  # before a run began (a run keeps what it did and returns)
+        print("experiment: interrupted", file=sys.stderr)
+        return 130
 
 
 if __name__ == "__main__":

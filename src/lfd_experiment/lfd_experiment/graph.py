@@ -8,11 +8,12 @@ it up: `<prefix of package>/lib/<package>/<exe>`.
 from __future__ import annotations
 
 import contextlib
+import ctypes
 import os
 import signal
 import subprocess
 import time
-from collections.abc import Iterable, Mapping, Sequence
+from collections.abc import Callable, Iterable, Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import TYPE_CHECKING
@@ -80,9 +81,26 @@ def _parameter_text(value: object) -> str:
     return repr(value)
 
 
+_PR_SET_PDEATHSIG = 1  # linux/prctl.h
+_libc = ctypes.CDLL(None, use_errno=True)
+
+
+def _stop_with(parent: int) -> Callable[[], None]:
+    """What a child runs before exec: SIGTERM (a node's clean stop) when its parent dies, by
+    SIGKILL too, so that no node of a killed run goes on disturbing the next one on its domain.
+    (The kernel sends it when the parent's thread that started the child ends: start nodes from
+    a thread that outlives them, such as the main one.)"""
+    def in_child() -> None:
+        _libc.prctl(_PR_SET_PDEATHSIG, signal.SIGTERM)
+        if os.getppid() != parent:  # the parent died before the prctl
+            os.kill(os.getpid(), signal.SIGTERM)
+    return in_child
+
+
 @dataclass
 class NodeProcess:
-    """One running node, in a process group of its own so that stop() ends all of it."""
+    """One running node, in a process group of its own so that stop() ends all of it, and which
+    stops when the process that started it dies."""
 
     name: str
     command: list[str]
@@ -100,6 +118,7 @@ class NodeProcess:
                 stdout=log,
                 stderr=subprocess.STDOUT,
                 start_new_session=True,
+                preexec_fn=_stop_with(os.getpid()),
             )
         finally:
             if self.log_path:

@@ -8,7 +8,7 @@
     bag/                     the recording (ros mode)
     logs/                    the nodes' logs (ros mode)
 
-runs/latest points at the newest run.
+runs/latest points at the newest run that produced results (a report), not at one that failed.
 """
 
 from __future__ import annotations
@@ -26,16 +26,20 @@ from lfd_experiment.metrics import EpisodeSummary
 
 
 def new_run_directory(runs: Path, name: str | None, mode: str) -> Path:
-    """runs/<name>/ (refusing to reuse one), and runs/latest pointing at it."""
+    """runs/<name>/ (refusing to reuse one)."""
     name = name or f"{datetime.now():%Y%m%d-%H%M%S}-{mode}"
     directory = runs / name
     directory.mkdir(parents=True, exist_ok=False)
-    latest = runs / "latest"
-    temporary = runs / f".latest.{os.getpid()}"
-    temporary.unlink(missing_ok=True)
-    temporary.symlink_to(name)
-    os.replace(temporary, latest)
     return directory
+
+
+def point_latest(directory: Path) -> None:
+    """<runs>/latest pointing at this run's directory, replaced atomically."""
+    latest = directory.parent / "latest"
+    temporary = directory.parent / f".latest.{os.getpid()}"
+    temporary.unlink(missing_ok=True)
+    temporary.symlink_to(directory.name)
+    os.replace(temporary, latest)
 
 
 def write_parameters(source: Path, target: Path, overrides: dict[str, dict[str, Any]],
