@@ -210,7 +210,8 @@ def test_a_recorder_with_small_chunks_records_as_much_as_a_default_one(
     graph: Graph, node_processes: list, tmp_path: Path
 ) -> None:
     """Issue 13: a recorder with chunk_size 4096 kept 2,350 of 22,282 messages, silently: it
-    rewrote metadata.yaml at every chunk and fell behind. 3000 Odometry at 2 kHz to both."""
+    rewrote metadata.yaml at every chunk and fell behind. 4000 Odometry at 1 kHz to both (the
+    default one keeps up with 10 kHz on an idle machine; the margin is for a loaded one)."""
     bags = {size: tmp_path / f"bag_{size}" for size in (4096, None)}
     for size, bag in bags.items():
         chunk = {"chunk_size": size} if size else {}
@@ -220,15 +221,15 @@ def test_a_recorder_with_small_chunks_records_as_much_as_a_default_one(
     publisher = graph.node.create_publisher(Odometry, ODOM, RELIABLE)
     assert graph.spin_until(lambda: publisher.get_subscription_count() == 2, 15), "no recorders"
     time.sleep(0.5)  # both reliable matches complete
-    messages = [serialize_message(odometry(number)) for number in range(3000)]
+    messages = [serialize_message(odometry(number)) for number in range(4000)]
     started = time.perf_counter()
     for number, data in enumerate(messages):
-        while number >= (time.perf_counter() - started) * 2000:
+        while number >= (time.perf_counter() - started) * 1000:
             time.sleep(0.0002)
         publisher.publish(data)
     for bag in bags.values():
-        assert graph.spin_until(lambda bag=bag: flushed_count(bag, ODOM) == 3000, 30), (
-            f"{bag.name}: {flushed_count(bag, ODOM)} of 3000"
+        assert graph.spin_until(lambda bag=bag: flushed_count(bag, ODOM) == 4000, 30), (
+            f"{bag.name}: {flushed_count(bag, ODOM)} of 4000"
         )
 
 

@@ -81,6 +81,8 @@ def mcap_files(bag_path: Path) -> list[Path]:
             "rosbag2_bagfile_information"
         ]
         storage, names = info["storage_identifier"], info["relative_file_paths"]
+        if not (isinstance(names, list) and all(isinstance(name, str) for name in names)):
+            raise TypeError(f"relative_file_paths is {names!r}, not a list of file names")
     except (yaml.YAMLError, KeyError, TypeError) as error:
         raise BagReadError(f"{metadata_path} is not rosbag2 metadata: {error!r}") from None
     if storage != "mcap":

@@ -10,6 +10,7 @@ from __future__ import annotations
 import argparse
 import csv
 import io
+import math
 import sys
 from collections.abc import Sequence
 from pathlib import Path
@@ -103,11 +104,22 @@ def _parser() -> argparse.ArgumentParser:
                     "one flush_period); readers that go by it, such as rosbags, then miss them.")
     reindex.add_argument("bags", nargs="+", type=Path, metavar="BAG", help="bag directories")
     for command in (memory, evaluation):  # a rebuild reads only bags with lfd/episode
-        command.add_argument("--gap", type=float, metavar="SECONDS",
+        command.add_argument("--gap", type=_seconds, metavar="SECONDS",
                              help="for bags without lfd/episode: split the steps into runs "
                                   "wherever their stamps are more than this apart (default: the "
                                   "whole bag is one run)")
     return parser
+
+
+def _seconds(text: str) -> float:
+    """--gap: a positive, finite number of seconds."""
+    try:
+        value = float(text)
+    except ValueError:
+        value = math.nan
+    if not (math.isfinite(value) and value > 0.0):
+        raise argparse.ArgumentTypeError(f"must be a number of seconds above 0, not {text!r}")
+    return value
 
 
 def main(argv: Sequence[str] | None = None) -> int:

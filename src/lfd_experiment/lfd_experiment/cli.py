@@ -267,6 +267,17 @@ def command_report(args: argparse.Namespace) -> int:
     return 0
 
 
+def _count(text: str) -> int:
+    """--conditions: 0 (all) or more."""
+    try:
+        value = int(text)
+    except ValueError:
+        value = -1
+    if value < 0:
+        raise argparse.ArgumentTypeError(f"must be a whole number, 0 (all) or more, not {text!r}")
+    return value
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     # A shell starts background jobs with SIGINT ignored, and Python leaves it so: Ctrl-C, or
     # `kill -INT`, must stop a run wherever it was started. SIGTERM stops it the same way.
@@ -277,7 +288,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     common.add_argument("--runs", type=Path, default=Path("runs"), help="where runs are kept")
     common.add_argument("--parameters", type=Path, default=Path("config/lfd.yaml"))
     common.add_argument("--initial-conditions", type=Path, default=Path("config/initial_conditions.csv"))
-    common.add_argument("--conditions", type=int, default=0,
+    common.add_argument("--conditions", type=_count, default=0,
                         help="use only the first N conditions of each set (a short run)")
     common.add_argument("--name", help="run name (default: date, time and mode)")
     common.add_argument("--methods-file", type=Path, default=Path("config/methods.yaml"))

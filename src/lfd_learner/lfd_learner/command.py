@@ -18,8 +18,18 @@ class Limits:
 
     @classmethod
     def from_parameters(cls, parameters: Mapping[str, object]) -> Limits:
-        """The limits of a node's parameters (config/lfd.yaml's /** section)."""
-        return cls(*(float(parameters[f.name]) for f in fields(cls)))  # type: ignore[arg-type]
+        """The limits of a node's parameters (config/lfd.yaml's /** section).
+
+        Raises:
+            ValueError: a limit is not a number, or not finite and > 0.
+        """
+        values = []
+        for f in fields(cls):
+            value = parameters[f.name]
+            if isinstance(value, bool) or not isinstance(value, (int, float)):
+                raise ValueError(f"limit {f.name} must be a number, got {value!r}")
+            values.append(float(value))
+        return cls(*values)
 
     def __post_init__(self) -> None:
         for name in ("v_max", "omega_max", "v_dot_max", "omega_dot_max"):

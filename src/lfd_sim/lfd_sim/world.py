@@ -91,9 +91,19 @@ class WorldConfig:
 
     @classmethod
     def from_parameters(cls, parameters: Mapping[str, object]) -> WorldConfig:
-        """From the simulator's ROS parameters (config/lfd.yaml explains each)."""
-        p = {name: float(value) for name, value in parameters.items()  # type: ignore[arg-type]
-             if isinstance(value, (int, float)) and not isinstance(value, bool)}
+        """From the simulator's ROS parameters (config/lfd.yaml explains each).
+
+        Raises:
+            ValueError: a parameter is missing, not a number, or out of range.
+        """
+        p = {}
+        for name in ("control_rate", "v_max", "omega_max", "v_dot_max", "omega_dot_max", "alpha",
+                     "ball_speed_max", "x_min", "x_max", "y_min", "y_max", "success_distance",
+                     "time_limit"):
+            value = parameters.get(name)
+            if not isinstance(value, (int, float)) or isinstance(value, bool):
+                raise ValueError(f"world parameter {name} must be a number, got {value!r}")
+            p[name] = float(value)
         return cls(
             dt=control_period(p["control_rate"]),
             limits=Limits.from_parameters(p),
