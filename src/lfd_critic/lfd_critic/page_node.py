@@ -41,8 +41,9 @@ import numpy as np
 import rclpy
 from aiohttp import WSMsgType, web
 from ament_index_python.packages import get_package_share_directory
-from lfd_learner.nodes import EVENT_QOS, STATUS_QOS
+from lfd_learner.nodes import EVENT_QOS, STARTUP_ERRORS, STATUS_QOS, exit_with_error
 from lfd_learner.parameter_file import node_parameters
+from lfd_learner.parameters import declare
 from lfd_sim.messages import episode_info_from_msg
 from lfd_sim.world import WorldConfig
 from rclpy.client import Client
@@ -81,14 +82,17 @@ class PageNode(Node):
 
     def __init__(self, context: rclpy.Context) -> None:
         super().__init__("page", context=context)
-        self.host = self.declare_parameter("host", "127.0.0.1").value
-        self.port = self.declare_parameter("port", 8080).value
-        critic = self.declare_parameter("critic", "/critic").value.rstrip("/")
-        learner = self.declare_parameter("learner", "/learner").value.rstrip("/")
-        self.poll_period = self.declare_parameter("poll_period", 0.5).value
-        self.call_timeout = self.declare_parameter("call_timeout", 15.0).value
-        self.max_calls = self.declare_parameter("max_calls", 8).value
-        world_file = Path(self.declare_parameter("world_parameters", "config/lfd.yaml").value)
+        self.host = declare(self, "host", "127.0.0.1", "the address the page is served on")
+        self.port = declare(self, "port", 8080, "its port", at_least=1, at_most=65535)
+        critic = declare(self, "critic", "/critic", "the critic node's name").rstrip("/")
+        learner = declare(self, "learner", "/learner", "the learner node's name").rstrip("/")
+        self.poll_period = declare(self, "poll_period", 0.5, "s between looks at the episodes",
+                                   above=0.0)
+        self.call_timeout = declare(self, "call_timeout", 15.0, "s to wait for a service's answer",
+                                    above=0.0)
+        self.max_calls = declare(self, "max_calls", 8, "service calls under way at once", at_least=1)
+        world_file = Path(declare(self, "world_parameters", "config/lfd.yaml",
+                                  "the parameter file the world (bounds, limits) is read from"))
         self.world = WorldConfig.from_parameters(node_parameters(world_file, "simulator"))
 
         self.list_episodes = self.create_client(ListEpisodes, f"{critic}/list_episodes")
@@ -313,8 +317,12 @@ async def serve(node: PageNode) -> None:
 
 def main(args: list[str] | None = None) -> None:
     context = rclpy.Context()
-    rclpy.init(args=args, context=context, signal_handler_options=SignalHandlerOptions.NO)
-    node = PageNode(context)
+    try:
+        rclpy.init(args=args, context=context, signal_handler_options=SignalHandlerOptions.NO)
+        node = PageNode(context)
+    except STARTUP_ERRORS as error:
+        rclpy.try_shutdown(context=context)
+        exit_with_error(error)
     executor = SingleThreadedExecutor(context=context)
     executor.add_node(node)
     thread = threading.Thread(target=lambda: _spin(executor), name="ros", daemon=True)

@@ -21,6 +21,7 @@ from geometry_msgs.msg import Point, PoseStamped
 from lfd_learner.messages import to_time
 from lfd_learner.nodes import EVENT_QOS, SCENE_QOS, VIEW_QOS, spin
 from lfd_learner.parameter_file import node_parameters
+from lfd_learner.parameters import declare
 from lfd_learner.serialized import ball_from_data, odometry_from_data
 from lfd_sim.world import WorldConfig
 from nav_msgs.msg import Odometry
@@ -58,12 +59,13 @@ def marker(shape: Shape, marker_id: int, frame_id: str, stamp_ns: int) -> Marker
 class SceneNode(Node):
     def __init__(self) -> None:
         super().__init__("scene")
-        world_file = Path(self.declare_parameter("world_parameters", "config/lfd.yaml").value)
+        world_file = Path(declare(self, "world_parameters", "config/lfd.yaml",
+                                  "the parameter file the world (bounds) is read from"))
         world = WorldConfig.from_parameters(node_parameters(world_file, "simulator"))
         self.bounds, self.success_distance = world.bounds, world.success_distance
-        trail_length = self.declare_parameter("trail_length", 500).value
-        rate = self.declare_parameter("publish_rate", 10.0).value
-        critic = self.declare_parameter("critic", "/critic").value.rstrip("/")
+        trail_length = declare(self, "trail_length", 500, "poses in each trail", at_least=1)
+        rate = declare(self, "publish_rate", 10.0, "scenes per second (Hz)", above=0.0)
+        critic = declare(self, "critic", "/critic", "the critic node's name").rstrip("/")
 
         self.robot: deque[tuple[float, float, float]] = deque(maxlen=trail_length)
         self.ball: deque[tuple[float, float]] = deque(maxlen=trail_length)
