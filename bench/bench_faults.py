@@ -60,10 +60,10 @@ from lfd_bag.bag_reader import read_raw  # noqa: E402
 from lfd_bag.bag_writer import reindex  # noqa: E402
 from lfd_experiment.graph import NodeProcess, node_process, ros_arguments  # noqa: E402
 from lfd_learner.command import Limits  # noqa: E402
-from lfd_learner.controller_node import EPISODE_QOS, INPUT_QOS  # noqa: E402
 from lfd_learner.geometry import quaternion_from_yaw  # noqa: E402
 from lfd_learner.memory_file import MemoryFileError, load_memory  # noqa: E402
 from lfd_learner.messages import command_from_twist, to_ns, to_time  # noqa: E402
+from lfd_learner.nodes import EVENT_QOS, INPUT_QOS  # noqa: E402
 from nav_msgs.msg import Odometry  # noqa: E402
 from rclpy.node import Node  # noqa: E402
 from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy  # noqa: E402
@@ -115,7 +115,7 @@ class Episodes:
 
     def __init__(self, node: Node) -> None:
         self.ends: dict[int, EpisodeEvent] = {}
-        node.create_subscription(EpisodeEvent, "lfd/episode", self._on_event, EPISODE_QOS)
+        node.create_subscription(EpisodeEvent, "lfd/episode", self._on_event, EVENT_QOS)
         self.reset = node.create_client(Reset, "/simulator/reset")
 
     def _on_event(self, msg: EpisodeEvent) -> None:
@@ -587,7 +587,7 @@ def watchdog(directory: Path, repeats: int, case: str) -> StopFigures:
         )
         odom = node.create_publisher(Odometry, "odom", INPUT_QOS)
         ball = node.create_publisher(PoseStamped, "ball", INPUT_QOS)
-        events = node.create_publisher(EpisodeEvent, "lfd/episode", EPISODE_QOS)
+        events = node.create_publisher(EpisodeEvent, "lfd/episode", EVENT_QOS)
         wait_for(lambda: odom.get_subscription_count() and ball.get_subscription_count(), TIMEOUT)
         time.sleep(3.5)
         ahead = 10_000_000_000 if case == "future" else 0

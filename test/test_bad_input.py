@@ -318,7 +318,7 @@ CASES: list[tuple[str, Case, str]] = [
             "--params",
             f.parameters("learner", control_rate="fast"),
         ),
-        "control_rate of learner must be a number",
+        "control_rate must be a finite number > 0",
     ),
     (
         "offline memory kappa -0.1",
@@ -332,7 +332,7 @@ CASES: list[tuple[str, Case, str]] = [
             "--params",
             f.parameters("learner", kappa=-0.1),
         ),
-        "kappa must be > 0",
+        "kappa must be finite and > 0",
     ),
     *[
         (
@@ -407,7 +407,7 @@ CASES: list[tuple[str, Case, str]] = [
             "--parameters",
             f.parameters("learner", kappa=-0.1),
         ),
-        "kappa must be > 0",
+        "kappa must be finite and > 0",
     ),
     (
         "experiment run control_rate",
