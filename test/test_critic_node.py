@@ -283,3 +283,30 @@ def test_a_restarted_critic_keeps_its_episodes_and_their_labels(
     assert [e.episode_id for e in wait_for(lambda: answer(list_client, ListEpisodes.Request()),
                                            TIMEOUT).episodes] == [6]
     assert "restored 1 episodes" in (tmp_path / "critic-again.log").read_text()
+
+
+def test_a_learner_that_has_not_taken_the_end_yet_is_asked_again(world: World) -> None:
+    """The critic has an episode's END when it asks the learner, which may not have taken it yet
+    on a busy machine (it comes on its own topic): "has not ended" is asked again, within the
+    learner's timeout, and the critique goes through."""
+    world.episode(7, steps=20)
+    assert wait_for(lambda: complete(world, 7), TIMEOUT)
+    answers: list[str] = []
+
+    def behind(request: ApplyCritique.Request, response: ApplyCritique.Response) -> ApplyCritique.Response:
+        if len(answers) < 2:
+            response.success, response.message = False, f"episode {request.episode_id} has not ended"
+        else:
+            response.success, response.memory_revision = True, 1
+        answers.append(response.message)
+        return response
+
+    with spinning_node("behind_learner") as learner:
+        learner.create_service(ApplyCritique, "/nobody/apply_critique", behind)
+        def answered() -> Critique.Response | None:  # once the critic has discovered the service
+            response = critique(world, 7, (0.0, 0.4, 0.0))
+            return None if "no learner answers" in response.message else response
+
+        response = wait_for(answered, TIMEOUT)
+    assert response is not None and response.success, response
+    assert answers == ["episode 7 has not ended"] * 2 + [""]

@@ -46,6 +46,7 @@ from datetime import UTC, datetime
 from pathlib import Path
 
 from geometry_msgs.msg import PoseStamped
+from lfd_learner.learner import NOT_ENDED
 from lfd_learner.messages import to_time
 from lfd_learner.nodes import EVENT_QOS, spin
 from lfd_learner.parameters import declare
@@ -93,7 +94,9 @@ class LearnerClient:
             self.executor.spin()
 
     def call(self, request: ApplyCritique.Request, timeout: float) -> ApplyCritique.Response:
-        """The learner's answer.
+        """The learner's answer. The critic has the episode's END when it asks (its record is
+        complete); a learner that has not taken that END yet (a busy machine: it comes on its own
+        topic) refuses as not ended, and is asked again until it has, within timeout.
 
         Raises:
             LearnerCallError: no learner serves the service, or none answered within timeout s.
@@ -102,15 +105,19 @@ class LearnerClient:
         if not self.client.wait_for_service(timeout_sec=timeout):
             raise LearnerCallError(f"no learner answers {self.client.srv_name} (waited {timeout:g} s): "
                                "nothing was applied")
-        answered = threading.Event()
-        future = self.client.call_async(request)
-        future.add_done_callback(lambda _: answered.set())
-        if not answered.wait(max(0.0, deadline - time.monotonic())):
-            self.client.remove_pending_request(future)
-            raise LearnerCallError(f"the learner did not answer {self.client.srv_name} within {timeout:g} s: "
-                               "the critique was not logged, but the learner may still apply it "
-                               "(see lfd/memory)")
-        return future.result()
+        while True:
+            answered = threading.Event()
+            future = self.client.call_async(request)
+            future.add_done_callback(lambda _, answered=answered: answered.set())
+            if not answered.wait(max(0.0, deadline - time.monotonic())):
+                self.client.remove_pending_request(future)
+                raise LearnerCallError(f"the learner did not answer {self.client.srv_name} within "
+                                   f"{timeout:g} s: the critique was not logged, but the learner "
+                                   "may still apply it (see lfd/memory)")
+            answer = future.result()
+            if answer.success or not answer.message.endswith(NOT_ENDED) or time.monotonic() > deadline:
+                return answer
+            time.sleep(0.01)
 
     def close(self) -> None:
         self.executor.shutdown()

@@ -19,6 +19,8 @@ from lfd_learner.learner_settings import LearnerSettings
 from lfd_learner.memory import Memory
 from lfd_learner.policy import NearestNeighbourPolicy
 
+NOT_ENDED = "has not ended"  # the refusal of a critique of an episode whose END has not come
+
 
 @dataclass
 class Trace:
@@ -109,7 +111,7 @@ class Learner:
             raise CritiqueError(f"episode {episode_id} is not one this learner drove "
                                 f"(it keeps the last {self.settings.traces_kept})")
         if trace.end_ns is None:
-            raise CritiqueError(f"episode {episode_id} has not ended")
+            raise CritiqueError(f"episode {episode_id} {NOT_ENDED}")
         if len(steps) != len(labels):
             raise CritiqueError(f"{len(steps)} steps but {len(labels)} labels")
         if len(set(steps)) != len(steps):
