@@ -16,6 +16,7 @@ from __future__ import annotations
 from collections import deque
 from typing import Any
 
+from rclpy.clock import Clock, ClockType
 from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
 from rclpy.node import Node
 from rclpy.serialization import serialize_message
@@ -30,7 +31,9 @@ class HeldPublisher:
         self._node = node
         self.publisher = node.create_publisher(msg_type, topic, qos)
         self._held: deque[bytes] = deque()
-        self._timer = node.create_timer(RETRY_PERIOD, self._retry)
+        # On the steady clock: sim time stands still while the graph waits for these messages.
+        self._timer = node.create_timer(RETRY_PERIOD, self._retry,
+                                        clock=Clock(clock_type=ClockType.STEADY_TIME))
         self._timer.cancel()
 
     @property
