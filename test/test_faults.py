@@ -1,5 +1,5 @@
 """Issue 13's fault suite, the part that runs with the tests: hostile requests to every service,
-a killed subscriber, kills during saves, on the real nodes over DDS. The long runs of the same
+a subscriber that takes nothing, kills during saves, on the real nodes over DDS. The long runs of the same
 faults, with their figures, are bench/bench_faults.py."""
 
 from __future__ import annotations
@@ -9,7 +9,6 @@ import signal
 import subprocess
 import sys
 import threading
-import time
 from collections.abc import Iterator
 from pathlib import Path
 
@@ -39,28 +38,48 @@ rclpy.spin(node)
 """
 
 
+# Its participant announces a lease of 5 minutes (Fast DDS's default is 20 s), so that DDS keeps
+# it while it is stopped, whatever the machine's speed.
+LONG_LEASE = """<?xml version="1.0" encoding="UTF-8" ?>
+<profiles xmlns="http://www.eprosima.com/XMLSchemas/fastRTPS_Profiles">
+  <participant profile_name="long_lease" is_default_profile="true">
+    <rtps><builtin><discovery_config>
+      <leaseDuration><sec>300</sec></leaseDuration>
+    </discovery_config></builtin></rtps>
+  </participant>
+</profiles>
+"""
+
+
 @pytest.fixture
-def subscriber() -> Iterator[subprocess.Popen]:
+def subscriber(tmp_path: Path) -> Iterator[subprocess.Popen]:
+    profiles = tmp_path / "long_lease.xml"
+    profiles.write_text(LONG_LEASE)
     process = subprocess.Popen([sys.executable, "-c", SUBSCRIBER], start_new_session=True,
-                               stdout=subprocess.PIPE, text=True)
+                               stdout=subprocess.PIPE, text=True,
+                               env={**os.environ, "FASTRTPS_DEFAULT_PROFILES_FILE": str(profiles)})
     yield process
     if process.poll() is None:
         os.killpg(process.pid, signal.SIGKILL)
     process.wait()
 
 
-def test_a_killed_subscriber_does_not_take_the_lockstep_simulator_down(
+def test_a_subscriber_that_takes_nothing_does_not_take_the_lockstep_simulator_down(
         node_processes: list, tmp_path: Path, subscriber: subprocess.Popen) -> None:
     """Issue 13: a kill -9 of any reliable subscriber crashed the lockstep simulator about 15 s
-    later (4 of 4): its KEEP_ALL writers filled with samples the dead reader never acknowledges
-    until DDS drops it, and publish raised. Now the simulation waits for DDS to drop the dead
-    reader, as for a slow one, and goes on."""
+    later (4 of 4): its KEEP_ALL writers filled with samples the dead reader never acknowledged,
+    before DDS dropped it (its lease), and publish raised. Here the subscriber is stopped
+    (SIGSTOP) rather than killed, with a lease DDS keeps meanwhile: a reader that takes nothing
+    and is not dropped, as a killed one is until its lease runs out, so that the history fills
+    however slow the machine (bench/bench_faults.py kills one with SIGKILL). The simulation waits
+    with what it could not publish; SIGCONT then frees the history, as dropping the dead reader
+    does, and it goes on."""
     simulator = bench_faults.start(node_processes, tmp_path, "lfd_sim", "simulator", clock_mode="lockstep",
                                    stamped_cmd=True, initial_conditions=str(CONDITIONS))
     bench_faults.start(node_processes, tmp_path, "lfd_sim", "teacher", stamped_cmd=True, use_sim_time=True)
+    log = tmp_path / "simulator.log"
     with spinning_node("faults_test") as node:
         episodes = bench_faults.Episodes(node)
-
         assert wait_for(lambda: episodes.reset.wait_for_service(1.0), TIMEOUT)
         said: list[str] = []
         threading.Thread(target=lambda: said.extend(subscriber.stdout), daemon=True).start()
@@ -68,25 +87,20 @@ def test_a_killed_subscriber_does_not_take_the_lockstep_simulator_down(
         while not said:  # until the subscriber has its first message
             episodes.run("teacher", "test", index % 100)
             index += 1
-        os.killpg(subscriber.pid, signal.SIGKILL)
-        log = tmp_path / "simulator.log"
 
-        def run_until(said: str, timeout: float) -> bool:
-            """Episodes until the simulator's log says this; False after timeout s."""
-            nonlocal index
-            deadline = time.monotonic() + timeout
-            while said not in log.read_text():
-                if time.monotonic() > deadline:
-                    return False
-                episodes.run("teacher", "test", index % 100, timeout=120)
-                simulator.check_running()
-                index += 1
-            return True
+        def resume_when_full() -> None:
+            wait_for(lambda: "cannot publish on /odom" in log.read_text(), 600, interval=0.1)
+            os.killpg(subscriber.pid, signal.SIGCONT)
 
-        # The writer's history (5000 samples) fills before DDS drops the dead reader, unless the
-        # machine is too slow to run that many steps meanwhile: then there is no fault to survive.
-        assert run_until("cannot publish on /odom", 300), "the history never filled"
-        assert run_until("publishing on /odom again", 120), "the dead reader was never dropped"
+        resume = threading.Thread(target=resume_when_full, daemon=True)
+        os.killpg(subscriber.pid, signal.SIGSTOP)
+        resume.start()
+        while resume.is_alive():  # about 5000 steps, the writer's history, then a wait
+            episodes.run("teacher", "test", index % 100, timeout=120)
+            simulator.check_running()
+            index += 1
+        assert "cannot publish on /odom" in log.read_text(), "the history never filled"
+        assert wait_for(lambda: "publishing on /odom again" in log.read_text(), TIMEOUT)
         for _ in range(5):
             episodes.run("teacher", "test", index % 100, timeout=60)
             index += 1
