@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import fcntl
 import os
 import stat
 import subprocess
@@ -82,3 +83,22 @@ def test_orphaned_temporaries_are_removed_and_a_live_writers_kept(tmp_path: Path
         live.wait()
     assert len(remove_orphans(path)) == 1  # its writer has died now
     assert remove_orphans(tmp_path / "missing" / "memory.npz") == []
+
+
+def test_a_temporary_removed_as_an_orphan_before_its_writer_locked_it_is_written_anew(
+        tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    """remove_orphans may find a temporary just created, not locked yet, and remove it: the
+    write then goes to another (without: os.replace found no file)."""
+    path = tmp_path / "memory.npz"
+    flock = fcntl.flock
+    removed: list[Path] = []
+
+    def first_an_orphan_hunt(fd: int, operation: int) -> None:
+        if operation == fcntl.LOCK_EX and not removed:
+            removed.extend(remove_orphans(path))
+        flock(fd, operation)
+
+    monkeypatch.setattr(fcntl, "flock", first_an_orphan_hunt)
+    write_atomically(path, b"new")
+    assert len(removed) == 1
+    assert path.read_bytes() == b"new" and [p.name for p in tmp_path.iterdir()] == ["memory.npz"]

@@ -21,10 +21,8 @@ def write_atomically(path: Path, data: bytes | str, *, durable: bool = True) -> 
     crash of the process still does). The file gets a new file's permissions (0666 less the
     umask), not the 0600 of tempfile.mkstemp. A failure leaves path as it was."""
     path = Path(path)
-    temporary = path.with_name(f".{path.name}.{secrets.token_hex(4)}")
-    fd = os.open(temporary, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o666)
+    temporary, fd = _locked_temporary(path)
     try:
-        fcntl.flock(fd, fcntl.LOCK_EX)  # until closed, after the rename
         view = memoryview(data.encode() if isinstance(data, str) else data)
         while view:
             view = view[os.write(fd, view):]
@@ -42,6 +40,22 @@ def write_atomically(path: Path, data: bytes | str, *, durable: bool = True) -> 
             os.fsync(directory)
         finally:
             os.close(directory)
+
+
+def _locked_temporary(path: Path) -> tuple[Path, int]:
+    """A new temporary of path, open and locked (until closed, after the rename). Between its
+    creation and the lock, remove_orphans may have taken it for an orphan and removed it: then
+    another."""
+    while True:
+        temporary = path.with_name(f".{path.name}.{secrets.token_hex(4)}")
+        fd = os.open(temporary, os.O_WRONLY | os.O_CREAT | os.O_EXCL, 0o666)
+        fcntl.flock(fd, fcntl.LOCK_EX)
+        try:
+            if os.stat(temporary).st_ino == os.fstat(fd).st_ino:
+                return temporary, fd
+        except FileNotFoundError:
+            pass
+        os.close(fd)
 
 
 def remove_orphans(path: Path) -> list[Path]:
