@@ -106,7 +106,8 @@ class Graph:
 
     def start_critic(self) -> None:
         self.start("lfd_critic", "critic", critique_log=str(self.directory / "critiques.jsonl"),
-                   use_sim_time=True, learner_timeout=TIMEOUT)
+                   episode_dir=str(self.directory / "episodes"), use_sim_time=True,
+                   learner_timeout=TIMEOUT)
 
     def _answers(self, path: str) -> bool:
         try:
