@@ -14,6 +14,9 @@ from pathlib import Path
 
 import pytest
 from ros_helpers import spinning_node, wait_for
+from std_srvs.srv import SetBool
+
+from lfd_msgs.srv import Reset
 
 REPO = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(REPO / "bench"))
@@ -80,12 +83,13 @@ def test_a_subscriber_that_takes_nothing_does_not_take_the_lockstep_simulator_do
     log = tmp_path / "simulator.log"
     with spinning_node("faults_test") as node:
         episodes = bench_faults.Episodes(node)
-        assert wait_for(lambda: episodes.reset.wait_for_service(1.0), TIMEOUT)
+        # The teacher too: a step it does not answer waits lockstep_timeout (1 s).
+        bench_faults.settle(node, [(Reset, "/simulator/reset"), (SetBool, "/teacher/enable")])
         said: list[str] = []
         threading.Thread(target=lambda: said.extend(subscriber.stdout), daemon=True).start()
         index = 0
         while not said:  # until the subscriber has its first message
-            episodes.run("teacher", "test", index % 100)
+            episodes.run("teacher", "test", index % 100, timeout=120)
             index += 1
 
         def resume_when_full() -> None:
