@@ -17,6 +17,11 @@
     # diff_drive_controller takes TwistStamped in Jazzy). The experiment sets it true: the
     # stamp tells which step a command answers, which makes lockstep runs deterministic.
     stamped_cmd: false
+    # The teacher and the learner refuse, like a NaN, odometry and ball positions farther than
+    # this (m) from the odometry origin, with a zero command: no base doing this task drives a
+    # kilometre from where its odometry started, so such a position is broken odometry or
+    # tracking (and near 1e154 the lookup's squared distances overflow). Not from the paper.
+    position_limit: 1000.0
 
 simulator:
   ros__parameters:
@@ -128,6 +133,11 @@ critic:
     learner_timeout: 5.0
     # Every accepted critique is appended here (JSON Lines, lfd_critic/critique_log.py).
     critique_log: ~/.ros/lfd/critiques.jsonl
+    # The complete episodes, with their critique labels, are kept here (one file each, the most
+    # recent max_episodes; lfd_critic/episode_archive.py), so that a critic restarted after a
+    # crash still serves them and takes their critique while the learner holds their traces.
+    # Empty: not kept.
+    episode_dir: ~/.ros/lfd/episodes
 
 # The critique page (lfd_critic/page_node.py): a person's browser critique, demonstration marks
 # and stop button, through the critic's and learner's interfaces only.

@@ -10,9 +10,11 @@ Parameters:
         (no publisher) yet is warned of, once, naming the topics there are (default 5.0); the
         log at the end names those never recorded.
     discovery_period (double): Seconds between looks for new topics (default 0.2).
-    flush_period (double): Seconds between flushes to disk (default 0.5): what a SIGKILL loses.
+    flush_period (double): Seconds between flushes to disk (default 0.5): what a SIGKILL loses;
+        metadata.yaml is refreshed at each (``offline reindex`` rebuilds it after a kill).
         Both periods are of steady (wall) time, also on sim time.
-    queue_depth (int): Subscription queue depth, KEEP_LAST (default 1000).
+    queue_depth (int): Subscription queue depth, KEEP_LAST (default 1000). A queue found full
+        is logged: messages may have been lost.
     compression (string): MCAP chunk compression, ``none`` (default) or ``zstd``.
     chunk_size (int): Message bytes per MCAP chunk (default rosbag2's, 768 KiB).
 
@@ -36,6 +38,8 @@ from pathlib import Path
 from typing import Any
 
 import rclpy
+from lfd_learner.nodes import STARTUP_ERRORS, exit_with_error
+from lfd_learner.parameters import declare
 from rclpy.clock import Clock, ClockType
 from rclpy.exceptions import InvalidTopicNameException
 from rclpy.executors import ExternalShutdownException
@@ -47,7 +51,7 @@ from rclpy.topic_endpoint_info import TopicEndpointInfo
 from rclpy.topic_or_service_is_hidden import topic_or_service_is_hidden
 
 from lfd_bag.bag_reader import BagReadError, message_type
-from lfd_bag.bag_writer import DEFAULT_CHUNK_SIZE, BagError, BagWriter
+from lfd_bag.bag_writer import DEFAULT_CHUNK_SIZE, BagError, BagWriter, Compression
 from lfd_bag.qos import bag_profile, subscription_qos
 from lfd_bag.schema import SchemaError, type_hash
 
@@ -58,21 +62,29 @@ class _TopicRecorder:
     The executor hands over one message per wake-up, which alone drops messages above about
     2 kHz; so each callback also takes what else is queued (at most one queue's worth, to let
     the other topics have their turn).
+
+    A subscription's queue (KEEP_LAST, depth) drops its oldest message when a new one arrives
+    while it is full, and neither DDS nor rclpy says so (Fast DDS raises no message-lost event
+    for it). A callback that finds a whole queue's worth waiting has found the queue full, the
+    recorder behind: that is counted in `full` and logged, as messages may have been lost.
     """
 
     def __init__(
         self,
+        node: Node,
         now_ns: Callable[[], int],
         writer: BagWriter,
         topic: str,
         msg_type: type,
         depth: int,
     ) -> None:
+        self._logger = node.get_logger()
         self._now_ns = now_ns
         self._writer = writer
         self._topic = topic
         self._msg_type = msg_type
         self._depth = depth
+        self.full = 0
         self.subscription: Subscription | None = None
 
     def __call__(self, data: bytes, info: dict[str, Any]) -> None:
@@ -84,6 +96,12 @@ class _TopicRecorder:
                 if taken is None:
                     return
                 self._write(*taken)
+        self.full += 1
+        self._logger.error(
+            f"{self._topic}: its queue (queue_depth {self._depth}) was full: the recorder fell "
+            "behind and may have lost messages",
+            throttle_duration_sec=5.0,
+        )
 
     def _write(self, data: bytes, info: dict[str, Any]) -> None:
         log_time = self._now_ns()
@@ -95,20 +113,25 @@ class Recorder(Node):
 
     def __init__(self) -> None:
         super().__init__("recorder")
-        output = self.declare_parameter("output", "").value or time.strftime(
-            "lfd_%Y_%m_%d-%H_%M_%S"
-        )
-        requested = self.declare_parameter("topics", Parameter.Type.STRING_ARRAY).value or ()
+        output = declare(self, "output", "", "the bag directory (default: lfd_<date-time>)")
+        output = output or time.strftime("lfd_%Y_%m_%d-%H_%M_%S")
+        requested = declare(self, "topics", [], "topics to record (empty: all); relative names "
+                            "in the node's namespace", type_=Parameter.Type.STRING_ARRAY)
         try:
             self._wanted = {self.resolve_topic_name(topic, only_expand=True) for topic in requested}
         except InvalidTopicNameException as error:
             raise BagError(f"topics: {error}") from None
-        missing_warning = self.declare_parameter("missing_warning", 5.0).value
-        discovery_period = self.declare_parameter("discovery_period", 0.2).value
-        flush_period = self.declare_parameter("flush_period", 0.5).value
-        self._depth = self.declare_parameter("queue_depth", 1000).value
-        compression = self.declare_parameter("compression", "none").value
-        chunk_size = self.declare_parameter("chunk_size", DEFAULT_CHUNK_SIZE).value
+        missing_warning = declare(self, "missing_warning", 5.0, "s after which a requested topic "
+                                  "with no publisher is warned of", above=0.0)
+        discovery_period = declare(self, "discovery_period", 0.2, "s between looks for new topics",
+                                   above=0.0)
+        flush_period = declare(self, "flush_period", 0.5, "s between flushes to disk", above=0.0)
+        self._depth = declare(self, "queue_depth", 1000, "subscription queue depth (KEEP_LAST)",
+                              at_least=1)
+        compression = declare(self, "compression", "none", "MCAP chunk compression",
+                              choices=tuple(Compression))
+        chunk_size = declare(self, "chunk_size", DEFAULT_CHUNK_SIZE, "message bytes per MCAP chunk",
+                             at_least=1)
         self._use_sim_time = self.get_parameter("use_sim_time").value
         # The node's clock. Without sim time that is the system clock, which time.time_ns reads
         # in well under a microsecond; rclpy's Clock.now() takes about 13 us per message.
@@ -117,7 +140,7 @@ class Recorder(Node):
         )
 
         self._writer = BagWriter(Path(output), compression=compression, chunk_size=chunk_size)
-        self._recorded: set[str] = set()
+        self._recorded: dict[str, _TopicRecorder] = {}
         self._skipped: set[str] = set()
         # On the steady clock, not the node's: on sim time a clock that stands still (lockstep
         # between episodes, a paused or finished simulation) would stop discovery and flushes.
@@ -138,12 +161,18 @@ class Recorder(Node):
             f"wrote {self._writer.message_count} messages on {len(self._recorded)} topics "
             f"to {self._writer.path}"
         )
-        if missing := sorted(self._wanted - self._recorded):
+        for topic, callback in self._recorded.items():
+            if callback.full:
+                self.get_logger().error(
+                    f"{topic}: the queue was full {callback.full} times: messages may have been "
+                    "lost (a larger queue_depth, or less load, keeps them)"
+                )
+        if missing := sorted(self._wanted - self._recorded.keys()):
             self.get_logger().warning(f"never recorded (no publisher appeared): {', '.join(missing)}")
 
     def _warn_missing(self) -> None:
         """Each requested topic that has not appeared yet, once."""
-        missing = sorted(self._wanted - self._recorded - self._skipped - self._warned)
+        missing = sorted(self._wanted - self._recorded.keys() - self._skipped - self._warned)
         if not missing:
             return
         there = sorted(t for t, _ in self.get_topic_names_and_types() if not topic_or_service_is_hidden(t))
@@ -188,10 +217,10 @@ class Recorder(Node):
         self._writer.add_topic(
             topic, type_name, [bag_profile(p.qos_profile) for p in publishers], topic_hash
         )
-        callback = _TopicRecorder(self._now_ns, self._writer, topic, msg_type, self._depth)
+        callback = _TopicRecorder(self, self._now_ns, self._writer, topic, msg_type, self._depth)
         qos = subscription_qos(publishers, self._depth)
         callback.subscription = self.create_subscription(msg_type, topic, callback, qos, raw=True)
-        self._recorded.add(topic)
+        self._recorded[topic] = callback
         self.get_logger().info(
             f"recording {topic} ({type_name}, {qos.reliability.name}, {qos.durability.name})"
         )
@@ -205,12 +234,11 @@ def main(args: list[str] | None = None) -> None:
     # rclpy's handlers end the spin on SIGINT and SIGTERM and then call the handler found at
     # rclpy.init. Replacing Python's KeyboardInterrupt there means no message is half-written.
     signal.signal(signal.SIGINT, lambda signum, frame: None)
-    rclpy.init(args=args)
     try:
+        rclpy.init(args=args)
         recorder = Recorder()
-    except BagError as error:
-        rclpy.try_shutdown()
-        raise SystemExit(f"recorder: {error}") from None
+    except (BagError, *STARTUP_ERRORS) as error:
+        exit_with_error(error)
     try:
         rclpy.spin(recorder)
     except ExternalShutdownException:

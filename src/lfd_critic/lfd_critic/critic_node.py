@@ -19,6 +19,12 @@ Serves:
                      learner_timeout, the learner refusing) changes nothing: not logged, not
                      published, and the learner is not called unless the ranges were valid.
 
+Restarts. Each episode, once complete, is kept in episode_dir (episode_archive.py), and again
+with its labels after each critique; a critic that starts reads them back, so that it serves,
+draws and takes critiques of the episodes it had before a crash (the learner must still hold
+their traces: it keeps those of its last traces_kept drives while it runs). An episode running
+when the critic stopped is not complete, and is refused as such.
+
 Executors. The critique callback waits for the learner's answer. The node's own callbacks run
 on the events executor (lfd_learner.nodes.spin), which drains messages about five
 times as fast as rclpy's MultiThreadedExecutor (bench/bench_critic.py: about 4600 against 800
@@ -40,21 +46,21 @@ from datetime import UTC, datetime
 from pathlib import Path
 
 from geometry_msgs.msg import PoseStamped
-from lfd_learner.messages import (
-    to_time,
-)
+from lfd_learner.learner import NOT_ENDED
+from lfd_learner.messages import to_time
 from lfd_learner.nodes import EVENT_QOS, spin
 from lfd_learner.operators import Advice
+from lfd_learner.parameters import declare
 from lfd_learner.serialized import ball_from_data, decision_from_data, odometry_from_data
 from lfd_sim.messages import episode_event_msg, episode_info_from_msg
 from nav_msgs.msg import Odometry
-from rcl_interfaces.msg import ParameterDescriptor, ParameterType
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.qos import QoSProfile, ReliabilityPolicy
 
 from lfd_critic.critique_log import CritiqueEntry, CritiqueLog
 from lfd_critic.episode import DECISION_PHASES, EpisodeError, EpisodeStore
+from lfd_critic.episode_archive import ArchivedEpisode, EpisodeArchive
 from lfd_critic.errors import LfdCriticError
 from lfd_critic.messages import (
     fill_get_episode,
@@ -90,7 +96,9 @@ class LearnerClient:
             self.executor.spin()
 
     def call(self, request: ApplyCritique.Request, timeout: float) -> ApplyCritique.Response:
-        """The learner's answer.
+        """The learner's answer. The critic has the episode's END when it asks (its record is
+        complete); a learner that has not taken that END yet (a busy machine: it comes on its own
+        topic) refuses as not ended, and is asked again until it has, within timeout.
 
         Raises:
             LearnerCallError: no learner serves the service, or none answered within timeout s.
@@ -99,15 +107,19 @@ class LearnerClient:
         if not self.client.wait_for_service(timeout_sec=timeout):
             raise LearnerCallError(f"no learner answers {self.client.srv_name} (waited {timeout:g} s): "
                                "nothing was applied")
-        answered = threading.Event()
-        future = self.client.call_async(request)
-        future.add_done_callback(lambda _: answered.set())
-        if not answered.wait(max(0.0, deadline - time.monotonic())):
-            self.client.remove_pending_request(future)
-            raise LearnerCallError(f"the learner did not answer {self.client.srv_name} within {timeout:g} s: "
-                               "the critique was not logged, but the learner may still apply it "
-                               "(see lfd/memory)")
-        return future.result()
+        while True:
+            answered = threading.Event()
+            future = self.client.call_async(request)
+            future.add_done_callback(lambda _, answered=answered: answered.set())
+            if not answered.wait(max(0.0, deadline - time.monotonic())):
+                self.client.remove_pending_request(future)
+                raise LearnerCallError(f"the learner did not answer {self.client.srv_name} within "
+                                   f"{timeout:g} s: the critique was not logged, but the learner "
+                                   "may still apply it (see lfd/memory)")
+            answer = future.result()
+            if answer.success or not answer.message.endswith(NOT_ENDED) or time.monotonic() > deadline:
+                return answer
+            time.sleep(0.01)
 
     def close(self) -> None:
         self.executor.shutdown()
@@ -118,15 +130,32 @@ class LearnerClient:
 class CriticNode(Node):
     def __init__(self) -> None:
         super().__init__("critic")
-        max_episodes = self.declare_parameter("max_episodes", 500).value
-        phases = self.declare_parameter("decision_phases", list(DECISION_PHASES),
-                                        ParameterDescriptor(type=ParameterType.PARAMETER_STRING_ARRAY)).value
-        depth = self.declare_parameter("queue_depth", 5000).value
-        learner_service = self.declare_parameter("learner_service", "/learner/apply_critique").value
-        self.learner_timeout = self.declare_parameter("learner_timeout", 5.0).value
-        log_path = Path(self.declare_parameter("critique_log", "~/.ros/lfd/critiques.jsonl").value)
+        max_episodes = declare(self, "max_episodes", 500, "episodes kept for critique, the most "
+                               "recent ones", at_least=1)
+        phases = declare(self, "decision_phases", list(DECISION_PHASES), "phases the learner "
+                         "drives: their episodes are complete with all its decisions")
+        depth = declare(self, "queue_depth", 5000, "depth of the odom, ball and lfd/decision "
+                        "subscriptions", at_least=1)
+        learner_service = declare(self, "learner_service", "/learner/apply_critique",
+                                  "the learner's service that applies per-step labels")
+        self.learner_timeout = declare(self, "learner_timeout", 5.0, "s to wait for the learner's "
+                                       "service and its answer", above=0.0)
+        log_path = Path(declare(self, "critique_log", "~/.ros/lfd/critiques.jsonl",
+                                "every accepted critique is appended here (JSON Lines)"))
+        episode_dir = declare(self, "episode_dir", "~/.ros/lfd/episodes", "the complete episodes "
+                              "are kept here, for a restarted critic (empty: not kept)")
 
         self.store = EpisodeStore(max_episodes, phases)
+        self.archive = None
+        if episode_dir:
+            self.archive = EpisodeArchive(Path(episode_dir).expanduser(), max_episodes)
+            episodes, problems = self.archive.load()
+            for episode in episodes:
+                self.store.restore(episode.record, episode.frame_id, episode.memory_revisions,
+                                   episode.labels)
+            for problem in problems:
+                self.get_logger().warning(f"not restored: {problem}")
+            self.get_logger().info(f"restored {len(episodes)} episodes from {self.archive.directory}")
         self.log = CritiqueLog(log_path.expanduser())
         inputs = QoSProfile(depth=depth, reliability=ReliabilityPolicy.RELIABLE)
         self.create_subscription(EpisodeEvent, "lfd/episode", self._on_episode, EVENT_QOS)
@@ -154,15 +183,34 @@ class CriticNode(Node):
             self.store.start(info)
         else:
             self.store.end(info)
+        self._archive_completed()
 
     def _on_odometry(self, data: bytes) -> None:
         self.store.add_odometry(odometry_from_data(data))
+        self._archive_completed()
 
     def _on_ball(self, data: bytes) -> None:
         self.store.add_ball(ball_from_data(data))
+        self._archive_completed()
 
     def _on_decision(self, data: bytes) -> None:
         self.store.add_decision(*decision_from_data(data))
+        self._archive_completed()
+
+    def _archive_completed(self) -> None:
+        for episode_id in self.store.completed():
+            self._archive(episode_id)
+
+    def _archive(self, episode_id: int) -> None:
+        if self.archive is None:
+            return
+        store = self.store
+        try:
+            self.archive.save(ArchivedEpisode(store.record(episode_id), store.frame_id(episode_id),
+                                              store.memory_revisions(episode_id), store.labels(episode_id)))
+        except (OSError, EpisodeError) as error:
+            self.get_logger().error(f"episode {episode_id} not kept in {self.archive.directory}: {error}",
+                                    throttle_duration_sec=5.0)
 
     # Services -----------------------------------------------------------------------------
 
@@ -201,6 +249,7 @@ class CriticNode(Node):
             return response
 
         self.store.set_labels(episode_id, steps, labels)
+        self._archive(episode_id)
         response.steps_bad = sum(g < 1.0 for g in labels)
         response.steps_good = len(labels) - response.steps_bad
         response.datapoints_updated = len(answer.datapoint)

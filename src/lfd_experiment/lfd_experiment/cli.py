@@ -4,7 +4,7 @@
         The protocol (protocol.py) through the ROS graph in lockstep, everything recorded to
         MCAP (ros, the default), or with the same modules and no transport (headless), for one
         method and teacher profile (methods.py; default: the paper's method, the default teacher).
-        Results in runs/<name>/ (run_directory.py); runs/latest points at the newest.
+        Results in runs/<name>/ (run_directory.py); runs/latest points at the newest with results.
     experiment compare --seeds 1 2 3 [--methods NAME ...] [--teachers NAME ...] [--jobs N]
                        [--scheduler tcp://host:port]
         Every (method, teacher, seed) headless, in parallel (pool.py), and the oracle on every
@@ -18,8 +18,11 @@
     experiment side-by-side RUN RUN ... [-o FILE]
         Runs' headline figures in columns (Tables 2, 3 and 5), with the paper's, as Markdown.
 
-A bad method, teacher, --jobs or scheduler is refused with one line before any run starts.
-Ctrl-C stops a run between episodes and keeps what was done (episodes.jsonl, the bag).
+A bad method, teacher, --jobs or scheduler is refused with one line before any run starts
+(exit status 2); bad files, parameters or a graph that fails with one line too (exit status 1).
+Ctrl-C, or SIGTERM (what `timeout`, a CI limit or a service manager sends), stops a run between
+episodes and keeps what was done (episodes.jsonl, the bag); the nodes of a ros run stop with it,
+and with its process if that is killed (graph.py).
 """
 
 from __future__ import annotations
@@ -43,6 +46,7 @@ from lfd_sim.oracle import OracleConfig
 from tqdm import tqdm
 
 from lfd_experiment.comparison import ConfigurationFigures, sweep_markdown, write_comparison
+from lfd_experiment.graph import GraphError
 from lfd_experiment.headless import HeadlessGraph
 from lfd_experiment.methods import Configuration, ConfigurationError, configuration, load_named, pick
 from lfd_experiment.metrics import EpisodeSummary, summarize
@@ -50,7 +54,7 @@ from lfd_experiment.pool import Pool, PoolError
 from lfd_experiment.protocol import ProtocolConfig
 from lfd_experiment.report import side_by_side
 from lfd_experiment.run import RunResult, RunSpec, oracle_task, run_once, run_parameters, run_task
-from lfd_experiment.run_directory import new_run_directory, read_episode_log
+from lfd_experiment.run_directory import new_run_directory, point_latest, read_episode_log
 from lfd_msgs.msg import EpisodeEvent
 
 
@@ -116,6 +120,7 @@ def command_run(args: argparse.Namespace) -> int:
     print(f"{directory}/report.md")
     if outcome is None:
         return 1
+    point_latest(directory)
     for name, figures in outcome.results.sets.items():
         print(f"{name}: success initial {figures.success['initial']:.1f} %, final "
               f"{figures.success['final']:.1f} %, teacher {figures.success['teacher']:.1f} %")
@@ -199,6 +204,7 @@ def command_compare(args: argparse.Namespace) -> int:
             "wall_time_s": round(wall, 1), **times,
             "speedup": round(times["runs_time_s"] / wall, 2) if wall > 0 else None}
     write_comparison(directory, figures, oracle, info, about, failures)
+    point_latest(directory)
     print(f"{directory}/compare.md")
     print(f"{info['runs']} runs in {wall:.0f} s on {where}; their own times add up to "
           f"{times['runs_time_s']:.0f} s ({times['runs_cpu_s']:.0f} s CPU)"
@@ -233,16 +239,25 @@ def command_sweep(args: argparse.Namespace) -> int:
     write_atomically(directory / "sweep.json", json.dumps(document, indent=2))
     text = sweep_markdown(document, args.seeds)
     write_atomically(directory / "sweep.md", text)
+    point_latest(directory)
     print(f"{directory}/sweep.md")
     print(text)
     return 0
 
 
 def episodes_from_bag(bag: Path) -> list[EpisodeSummary]:
-    """The episodes a recording holds, from their END events in the order they were published."""
-    from lfd_bag.bag_reader import read_messages
+    """The episodes a recording holds, from their END events in the order they were published.
 
-    ends = [m for m in read_messages(bag, topics=["/lfd/episode"]) if m.message.event == EpisodeEvent.END]
+    Raises:
+        ValueError: the bag cannot be read.
+    """
+    from lfd_bag.bag_reader import BagReadError, read_messages
+
+    try:
+        ends = [m for m in read_messages(bag, topics=["/lfd/episode"])
+                if m.message.event == EpisodeEvent.END]
+    except BagReadError as error:
+        raise ValueError(str(error)) from None
     return [EpisodeSummary(m.episode_id, m.phase, m.initial_condition.set, m.initial_condition.index,
                            m.outcome, (to_ns(m.end_stamp) - to_ns(m.start_stamp)) / 1e9)
             for m in (e.message for e in sorted(ends, key=lambda e: e.publish_time_ns))]
@@ -253,6 +268,17 @@ def command_report(args: argparse.Namespace) -> int:
     results = summarize(episodes, ProtocolConfig.test_every)
     print(json.dumps(results.to_dict(), indent=2))
     return 0
+
+
+def _count(text: str) -> int:
+    """--conditions: 0 (all) or more."""
+    try:
+        value = int(text)
+    except ValueError:
+        value = -1
+    if value < 0:
+        raise argparse.ArgumentTypeError(f"must be a whole number, 0 (all) or more, not {text!r}")
+    return value
 
 
 def command_side_by_side(args: argparse.Namespace) -> int:
@@ -271,14 +297,15 @@ def command_side_by_side(args: argparse.Namespace) -> int:
 
 def main(argv: Sequence[str] | None = None) -> int:
     # A shell starts background jobs with SIGINT ignored, and Python leaves it so: Ctrl-C, or
-    # `kill -INT`, must stop a run wherever it was started.
+    # `kill -INT`, must stop a run wherever it was started. SIGTERM stops it the same way.
     signal.signal(signal.SIGINT, signal.default_int_handler)
+    signal.signal(signal.SIGTERM, signal.default_int_handler)
     argv = list(sys.argv[1:] if argv is None else argv)
     common = argparse.ArgumentParser(add_help=False)
     common.add_argument("--runs", type=Path, default=Path("runs"), help="where runs are kept")
     common.add_argument("--parameters", type=Path, default=Path("config/lfd.yaml"))
     common.add_argument("--initial-conditions", type=Path, default=Path("config/initial_conditions.csv"))
-    common.add_argument("--conditions", type=int, default=0,
+    common.add_argument("--conditions", type=_count, default=0,
                         help="use only the first N conditions of each set (a short run)")
     common.add_argument("--name", help="run name (default: date, time and mode)")
     common.add_argument("--methods-file", type=Path, default=Path("config/methods.yaml"))
@@ -320,6 +347,12 @@ def main(argv: Sequence[str] | None = None) -> int:
     except (ConfigurationError, PoolError) as error:
         print(f"experiment: {error}", file=sys.stderr)
         return 2
+    except (OSError, ValueError, GraphError) as error:  # files, parameters, bags, nodes
+        print(f"experiment {args.command}: error: {error}", file=sys.stderr)
+        return 1
+    except KeyboardInterrupt:  # before a run began (a run keeps what it did and returns)
+        print("experiment: interrupted", file=sys.stderr)
+        return 130
 
 
 if __name__ == "__main__":

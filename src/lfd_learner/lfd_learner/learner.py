@@ -32,6 +32,8 @@ from lfd_learner.memory import APPROVED, OMEGA, OPERATOR, Memory, Trajectory, V
 from lfd_learner.operators import ACTION_OF_KIND, Advice, offset
 from lfd_learner.policy import Action, NearestNeighbourPolicy
 
+NOT_ENDED = "has not ended"  # the refusal of a critique of an episode whose END has not come
+
 
 @dataclass
 class Trace:
@@ -95,7 +97,8 @@ class Learner:
     def __init__(self, memory: Memory, settings: LearnerSettings) -> None:
         self.settings = settings
         self.options = settings.policy_options()
-        self.controller = Controller(None, settings.limits, settings.dt)
+        self.controller = Controller(None, settings.limits, settings.dt,
+                                     position_limit=settings.position_limit)
         self.policy: NearestNeighbourPolicy | None = None
         self._pending: dict[int, Advice] = {}  # update execute: for the next driven episode
         self._advised: tuple[int, AdvisedPolicy] | None = None  # the episode executing them
@@ -196,7 +199,7 @@ class Learner:
             raise CritiqueError(f"episode {episode_id} is not one this learner drove "
                                 f"(it keeps the last {self.settings.traces_kept})")
         if trace.end_ns is None:
-            raise CritiqueError(f"episode {episode_id} has not ended")
+            raise CritiqueError(f"episode {episode_id} {NOT_ENDED}")
         return trace
 
     def critique(self, episode_id: int, steps: Sequence[int], labels: Sequence[float],

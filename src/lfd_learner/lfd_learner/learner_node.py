@@ -37,6 +37,7 @@ import numpy as np
 from rclpy.clock import Clock, ClockType
 from std_srvs.srv import SetBool
 
+from lfd_learner.atomic_file import remove_orphans
 from lfd_learner.command import Command
 from lfd_learner.controller import Step
 from lfd_learner.controller_node import ControllerNode
@@ -44,12 +45,15 @@ from lfd_learner.critique_update import CritiqueError
 from lfd_learner.demonstration import DemonstrationRecorder
 from lfd_learner.episode_gate import Episode, Role
 from lfd_learner.learner import Learner
-from lfd_learner.learner_settings import LearnerSettings
-from lfd_learner.memory import Memory
+from lfd_learner.learner_settings import OPERATOR_UPDATES, LearnerSettings
+from lfd_learner.memory import LOOKUPS, Memory
 from lfd_learner.memory_file import MemoryFileError, load_memory, save_memory
 from lfd_learner.messages import decision_msg, set_time, to_time
 from lfd_learner.nodes import COMMAND_QOS, DECISION_QOS, EVENT_QOS, STATUS_QOS, spin
 from lfd_learner.operators import OperatorError, advice_of
+from lfd_learner.parameters import declare
+from lfd_learner.policy import ACTIONS, MODELS
+from lfd_learner.publishing import HeldPublisher
 from lfd_learner.serialized import command_from_data
 from lfd_msgs.msg import Approval, Decision, DemonstrationEvent, EpisodeEvent, MemoryStatus
 from lfd_msgs.srv import ApplyCritique, Approve
@@ -71,24 +75,40 @@ class LearnerNode(ControllerNode):
 
     def __init__(self) -> None:
         super().__init__("learner", drive_phases=["critique", "test"], record_phases=["train"])
-        memory_file = self.declare_parameter("memory_file", "~/.ros/lfd/memory.npz").value
+        memory_file = declare(self, "memory_file", "~/.ros/lfd/memory.npz",
+                              "where M is loaded from at start and saved after every change")
         self.memory_file = Path(memory_file).expanduser()
-        self.declare_parameter("lookup", "grouped")
-        self.declare_parameter("kappa", 0.1)
-        self.declare_parameter("cap", 1.0)
-        self.declare_parameter("traces_kept", 500)
-        self.demonstration_grace = self.declare_parameter("demonstration_grace", 1.0).value
-        self.declare_parameter("demonstration_from_first_command", True)
-        defaults = LearnerSettings(self.limits, self.dt)
-        for name in ("actions", "omega_model", "omega_neighbours", "v_model", "v_neighbours",
-                     "operator_update"):
-            self.declare_parameter(name, getattr(defaults, name))
-        for name in ("omega_inputs", "v_inputs"):
-            self._string_list(name, list(getattr(defaults, name)))
+        declare(self, "lookup", "grouped", "the paper's two lookups (grouped) or one over all six "
+                "observations (joint)", choices=tuple(LOOKUPS))
+        declare(self, "kappa", 0.1, "Eq. 3: m += min(cap, kappa / D)", above=0.0)
+        declare(self, "cap", 1.0, "Eq. 3: the largest raise of m at one bad step", above=0.0)
+        declare(self, "traces_kept", 500, "executions whose decision traces are kept for critique",
+                at_least=1)
+        self.demonstration_grace = declare(self, "demonstration_grace", 1.0, "s of wall time to "
+                                           "wait for a demonstration's last commands", above=0.0)
+        declare(self, "demonstration_from_first_command", True,
+                "a demonstration starts at the teacher's first non-zero command")
+        declare(self, "actions", "delta", "what the learner learns: delta, section 5.1's 1-step "
+                "differences of the commands; command, the commands the demonstrator sent",
+                choices=ACTIONS)
+        paper = LearnerSettings(self.limits, self.dt)
+        for group in ("omega", "v"):
+            declare(self, f"{group}_inputs", list(getattr(paper, f"{group}_inputs")),
+                    f"the observations the {group} group's lookup sees (grouped lookup)")
+            declare(self, f"{group}_model", "nearest", f"how the {group} group chooses: nearest (1-NN) "
+                    "or local_linear (a weighted linear fit over its neighbours)", choices=MODELS)
+            declare(self, f"{group}_neighbours", 1, f"datapoints the {group} group's model uses",
+                    at_least=1)
+        declare(self, "operator_update", "credit", "how an advice operator is taken: credit, on the "
+                "datapoints used; execute, on the repeat, its steps added as datapoints",
+                choices=OPERATOR_UPDATES)
         settings = LearnerSettings.from_parameters(
-            {name: self.get_parameter(name).value for name in LearnerSettings.parameter_names()})
+            {name: self.get_parameter(name).value
+             for name in (*LearnerSettings.parameter_names(), "position_limit")})
         lookup = settings.lookup
 
+        for orphan in remove_orphans(self.memory_file):
+            self.get_logger().info(f"removed {orphan}, left by a save that was interrupted")
         if self.memory_file.exists():
             memory = load_memory(self.memory_file)  # a bad file stops the node with its reason
             if memory.lookup != lookup:
@@ -109,7 +129,7 @@ class LearnerNode(ControllerNode):
         self._marked: MarkedDemonstration | None = None
         self._marked_timer = None
 
-        self.decision_publisher = self.create_publisher(Decision, "lfd/decision", DECISION_QOS)
+        self.decision_publisher = HeldPublisher(self, Decision, "lfd/decision", DECISION_QOS)
         self._decision = Decision()  # refilled at every step (messages.decision_msg)
         self.status_publisher = self.create_publisher(MemoryStatus, "lfd/memory", STATUS_QOS)
         # Raw: the commands on cmd_vel are decoded only when they can be a demonstration's, not

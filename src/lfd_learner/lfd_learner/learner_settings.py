@@ -13,6 +13,7 @@ from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, fields
 
 from lfd_learner.command import Limits, control_period
+from lfd_learner.controller import POSITION_LIMIT
 from lfd_learner.memory import LOOKUPS, OMEGA, LookupGroup, V
 from lfd_learner.observations import OBSERVATION_NAMES
 from lfd_learner.policy import ACTIONS, GroupModel, PolicyOptions
@@ -32,6 +33,7 @@ class LearnerSettings:
     drive_phases: tuple[str, ...] = ("critique", "test")
     record_phases: tuple[str, ...] = ("train",)
     from_first_command: bool = True  # parameter demonstration_from_first_command
+    position_limit: float = POSITION_LIMIT  # m: positions beyond are refused (controller.py)
     # Options beyond the paper (policy.py); the defaults are the paper's learner.
     actions: str = "delta"  # ACTIONS
     omega_inputs: tuple[str, ...] = _PAPER_INPUTS["omega"]  # grouped lookup: the omega group's
@@ -66,6 +68,8 @@ class LearnerSettings:
                 raise ValueError(f"{name} must be finite and > 0, got {value!r}")
         if self.traces_kept < 1:
             raise ValueError(f"traces_kept must be >= 1, got {self.traces_kept!r}")
+        if not self.position_limit > 0.0:
+            raise ValueError(f"position_limit must be > 0, got {self.position_limit!r}")
 
     @classmethod
     def from_parameters(cls, parameters: Mapping[str, object]) -> LearnerSettings:
@@ -89,6 +93,8 @@ class LearnerSettings:
             drive_phases=_strings(p, "drive_phases"),
             record_phases=_strings(p, "record_phases"),
             from_first_command=bool(p["demonstration_from_first_command"]),
+            # A parameter file older than position_limit (a run's) lacks it: the default.
+            position_limit=_number({"position_limit": POSITION_LIMIT, **p}, "position_limit"),
             actions=str(p["actions"]),
             omega_inputs=_strings(p, "omega_inputs"),
             omega_model=str(p["omega_model"]),

@@ -49,7 +49,7 @@ _ARRAYS = {1: {name: FIELDS[name] for name in ("observations", "actions", "traje
 _EPOCH = (1980, 1, 1, 0, 0, 0)
 
 
-class MemoryFileError(LfdLearnerError):
+class MemoryFileError(LfdLearnerError, ValueError):
     """A memory file that cannot be read: missing, corrupt, foreign or of another version."""
 
 
