@@ -95,9 +95,13 @@ critic:
     # Episodes the critic keeps for critique, the most recent ones (the learner keeps the
     # decision traces of its last 500 drives, traces_kept, so older ones could not be applied).
     max_episodes: 500
-    # Phases the learner drives: an episode of these is complete (can be critiqued) only with
-    # the learner's decision for every step.
+    # Phases the learner drives: an episode of these is complete (can be critiqued) with the
+    # learner's decision for every step, or decision_wait s after its END and its last
+    # decision: steps the learner did not take (stale inputs on a loaded machine) or whose
+    # decisions were lost never come. Such an episode is critiqued on the steps that have a
+    # decision, and the answer names the gaps. 2 s is far beyond a lockstep run's delivery.
     decision_phases: [critique, test]
+    decision_wait: 2.0
     # Depth of the odom, ball and lfd/decision subscriptions (reliable): a backlog of this many
     # messages per topic is held while the critic is busy. Fast DDS keeps at most 5000 samples
     # per reader by default, so a deeper queue buys nothing.

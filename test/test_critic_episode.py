@@ -211,3 +211,24 @@ def test_a_record_checks_its_shape() -> None:
         replace(record, end_ns=record.end_ns + 1)
     assert not record.robot.flags.writeable
     assert record.times.tolist() == pytest.approx([0.0, 0.04, 0.08, 0.12, 0.16])
+
+
+def test_missing_decisions_are_waited_for_then_the_record_has_gaps() -> None:
+    """Steps the learner did not take (stale inputs) never get a decision: the record waits
+    decision_wait s after the END and the last decision, then holds the decisions there are
+    (and completed() reports it, with no message coming then)."""
+    now = [100.0]
+    store = EpisodeStore(decision_wait=2.0, clock=lambda: now[0])
+    messages = episode(steps=10)
+    feed(store, [m for m in messages.all() if not (isinstance(m, Step) and m.index in (3, 4, 7))])
+    with pytest.raises(EpisodeError, match=r"7 of 10 decisions of the learner \(the rest is waited for 2.0"):
+        store.record(5)
+    now[0] = 101.5
+    store.add_decision(5, messages.decisions[4], 3)  # a late one: the wait starts again
+    now[0] = 103.0
+    assert not store.is_complete(5) and store.completed() == []
+    now[0] = 103.6  # no message since: complete all the same, and reported for the archive once
+    assert store.completed() == [5] and store.completed() == []
+    record = store.record(5)
+    assert [step.index for step in record.decisions] == [0, 1, 2, 4, 5, 6, 8, 9]
+    assert store.labels(5).shape == (8,)

@@ -310,3 +310,39 @@ def test_a_learner_that_has_not_taken_the_end_yet_is_asked_again(world: World) -
         response = wait_for(answered, TIMEOUT)
     assert response is not None and response.success, response
     assert answers == ["episode 7 has not ended"] * 2 + [""]
+
+
+def test_an_episode_with_missing_decisions_is_critiqued_on_the_steps_there_are(
+        world: World, log_path: Path) -> None:
+    """Three of 30 decisions never come (steps the learner did not take): after decision_wait
+    the episode is served and critiqued, its steps with a decision labelled, the gaps named."""
+    requests: list[ApplyCritique.Request] = []
+
+    def learner(request: ApplyCritique.Request, response: ApplyCritique.Response) -> ApplyCritique.Response:
+        requests.append(request)
+        response.success, response.memory_revision, response.datapoint, response.group = True, 3, [1], [0]
+        return response
+
+    world.node.create_service(ApplyCritique, "/nobody/apply_critique", learner)
+    world.decisions = Dropping(world.decisions, {10, 11, 12})
+    world.episode(6, steps=30)
+    served = wait_for(lambda: complete(world, 6), TIMEOUT)
+    assert served is not None, get_episode(world, 6).message
+    assert "3 of its 30 steps have no decision" in served.message
+    assert [d.step for d in served.decisions] == [k for k in range(30) if k not in (10, 11, 12)]
+    response = critique(world, 6, (0.0, 0.6, 0.0))
+    assert response.success, response.message
+    assert "3 steps in the ranges have no decision of the learner (at 0.4, 0.44, 0.48 s): not labelled" \
+        in response.message
+    assert list(requests[-1].steps) == [k for k in range(15) if k not in (10, 11, 12)]
+
+
+class Dropping:
+    """A publisher that loses the decisions of some steps."""
+
+    def __init__(self, publisher: object, lost: set[int]) -> None:
+        self.publisher, self.lost = publisher, lost
+
+    def publish(self, msg: Decision) -> None:
+        if msg.step not in self.lost:
+            self.publisher.publish(msg)

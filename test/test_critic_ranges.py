@@ -8,7 +8,7 @@ from dataclasses import replace
 import numpy as np
 import pytest
 from critic_records import DT_NS, START_NS, straight_record
-from lfd_critic.ranges import CritiqueRange, RangeError, steps_in_ranges
+from lfd_critic.ranges import CritiqueRange, RangeError, steps_in_ranges, undecided_in_ranges
 
 DT = 0.04
 RECORD = straight_record(steps=50)  # 2 s, decisions at 0, 0.04, ..., 1.96 s
@@ -101,3 +101,14 @@ def test_the_stamps_helper_is_what_the_edges_assume() -> None:
     """The record the tests above use: decision k at k * 40 ms, the last state at 2 s."""
     assert [s.stamp_ns - START_NS for s in RECORD.decisions[:3]] == [0, DT_NS, 2 * DT_NS]
     assert RECORD.end_ns - START_NS == 50 * DT_NS
+
+
+def test_steps_without_a_decision_are_not_labelled_and_are_named() -> None:
+    record = replace(RECORD, decisions=tuple(d for d in RECORD.decisions if d.index not in (5, 6, 30)))
+    ranges = [CritiqueRange(0.0, 0.4, 0.0), CritiqueRange(1.0, 2.0, 1.0)]
+    steps, labels = steps_in_ranges(record, ranges)
+    assert steps == [0, 1, 2, 3, 4, 7, 8, 9, *range(25, 30), *range(31, 50)]
+    assert labels == [0.0] * 8 + [1.0] * 24
+    assert undecided_in_ranges(record, ranges) == pytest.approx([0.2, 0.24, 1.2])
+    assert undecided_in_ranges(RECORD, ranges) == []
+    assert undecided_in_ranges(record, [CritiqueRange(0.3, 0.9, 0.0)]) == []

@@ -53,6 +53,7 @@ from lfd_learner.parameters import declare
 from lfd_learner.serialized import ball_from_data, decision_from_data, odometry_from_data
 from lfd_sim.messages import episode_event_msg, episode_info_from_msg
 from nav_msgs.msg import Odometry
+from rclpy.clock import Clock, ClockType
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.qos import QoSProfile, ReliabilityPolicy
@@ -65,7 +66,7 @@ from lfd_critic.messages import (
     fill_get_episode,
     range_from_msg,
 )
-from lfd_critic.ranges import RangeError, steps_in_ranges
+from lfd_critic.ranges import RangeError, steps_in_ranges, undecided_in_ranges
 from lfd_msgs.msg import Critique as CritiqueMsg
 from lfd_msgs.msg import Decision, EpisodeEvent
 from lfd_msgs.srv import ApplyCritique, Critique, GetEpisode, ListEpisodes
@@ -134,6 +135,9 @@ class CriticNode(Node):
                          "drives: their episodes are complete with all its decisions")
         depth = declare(self, "queue_depth", 5000, "depth of the odom, ball and lfd/decision "
                         "subscriptions", at_least=1)
+        decision_wait = declare(self, "decision_wait", 2.0, "s after an episode's END and its last "
+                                "decision that missing decisions are no longer waited for",
+                                at_least=0.0)
         learner_service = declare(self, "learner_service", "/learner/apply_critique",
                                   "the learner's service that applies per-step labels")
         self.learner_timeout = declare(self, "learner_timeout", 5.0, "s to wait for the learner's "
@@ -143,7 +147,7 @@ class CriticNode(Node):
         episode_dir = declare(self, "episode_dir", "~/.ros/lfd/episodes", "the complete episodes "
                               "are kept here, for a restarted critic (empty: not kept)")
 
-        self.store = EpisodeStore(max_episodes, phases)
+        self.store = EpisodeStore(max_episodes, phases, decision_wait)
         self.archive = None
         if episode_dir:
             self.archive = EpisodeArchive(Path(episode_dir).expanduser(), max_episodes)
@@ -166,6 +170,9 @@ class CriticNode(Node):
         self.create_service(ListEpisodes, "~/list_episodes", self._on_list_episodes)
         self.create_service(GetEpisode, "~/get_episode", self._on_get_episode)
         self.create_service(Critique, "~/critique", self._on_critique)
+        # An episode that waits for decisions that never come is complete once decision_wait
+        # has passed, whether or not a message comes then (steady: sim time may stand still).
+        self.create_timer(1.0, self._archive_completed, clock=Clock(clock_type=ClockType.STEADY_TIME))
         self.learner = LearnerClient(self, learner_service)
         self.get_logger().info(f"critiques go to {learner_service} and are logged to {self.log.path}")
 
@@ -229,13 +236,17 @@ class CriticNode(Node):
         fill_get_episode(response, store.info(episode_id), record, store.memory_revisions(episode_id),
                          store.labels(episode_id), store.frame_id(episode_id))
         response.success, response.message = True, f"episode {episode_id}"
+        gaps = record.steps - len(record.decisions)
+        if record.decisions and gaps:
+            response.message += f": {gaps} of its {record.steps} steps have no decision of the learner"
         return response
 
     def _on_critique(self, request: Critique.Request, response: Critique.Response) -> Critique.Response:
         episode_id = request.episode_id
         ranges = [range_from_msg(r) for r in request.ranges]
         try:
-            steps, labels = steps_in_ranges(self.store.record(episode_id), ranges)
+            record = self.store.record(episode_id)
+            steps, labels = steps_in_ranges(record, ranges)
             answer = self.learner.call(ApplyCritique.Request(episode_id=episode_id, steps=steps, g=labels),
                                        self.learner_timeout)
             if not answer.success:
@@ -255,6 +266,10 @@ class CriticNode(Node):
         response.message = (f"episode {episode_id}: {response.steps_bad} steps bad, {response.steps_good} "
                             f"good; {response.datapoints_updated} scaling factors raised; memory "
                             f"revision {answer.memory_revision}")
+        if gaps := undecided_in_ranges(record, ranges):
+            shown = ", ".join(f"{t:g}" for t in gaps[:5]) + (", ..." if len(gaps) > 5 else "")
+            response.message += (f"; {len(gaps)} steps in the ranges have no decision of the learner "
+                                 f"(at {shown} s): not labelled")
         entry = CritiqueEntry(datetime.now(UTC).isoformat(timespec="microseconds"), episode_id,
                               request.source, tuple(ranges), tuple(steps), tuple(labels),
                               answer.memory_revision, response.datapoints_updated)

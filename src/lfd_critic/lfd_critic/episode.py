@@ -15,7 +15,11 @@ EpisodeStore builds records from the topics' messages in whatever order they arr
                or after an END that was earlier than them, wait in a bounded pool
     decisions  belong to their episode id, and count when stamped in [start, end)
 A record is complete when the END has arrived, all K + 1 states are in and, for an episode in
-one of decision_phases (those the learner drives), all K decisions. The store keeps the most
+one of decision_phases (those the learner drives), all K decisions, or when decision_wait s (of
+the store's clock, monotonic) have passed since the END and the episode's last decision with
+some still missing: steps the learner did not take (stale inputs on a loaded machine) or whose
+decisions were lost have none, and waiting for them would never end. Such a record holds the
+decisions there are, and the states without one are its gaps. The store keeps the most
 recent max_episodes episodes, and per episode the latest critique label g of each decision
 step (NaN: never critiqued).
 
@@ -26,8 +30,9 @@ replaces that episode.
 from __future__ import annotations
 
 import math
+import time
 from collections import OrderedDict
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -107,6 +112,7 @@ class _Episode:
     decisions: dict[int, tuple[Step, int]] = field(default_factory=dict)  # by stamp: step, memory revision
     labels: dict[int, float] = field(default_factory=dict)  # by step index
     completed: bool = False  # reported by EpisodeStore.completed() (or restored complete)
+    heard_s: float = 0.0  # the store's clock at its END or its last decision, the later
 
     def holds(self, stamp_ns: int) -> bool:
         end = self.info.end_ns
@@ -123,8 +129,9 @@ class _Episode:
         end = self.info.end_ns
         return [self.decisions[s] for s in sorted(self.decisions) if end is None or s < end]
 
-    def missing(self, decision_phases: Sequence[str]) -> str | None:
-        """Why the record is not complete, or None when it is."""
+    def missing(self, decision_phases: Sequence[str], wait_left_s: float) -> str | None:
+        """Why the record is not complete, or None when it is; missing decisions are waited for
+        wait_left_s s more (module docstring)."""
         info = self.info
         if info.end_ns is None:
             return f"episode {info.episode_id} is still running"
@@ -135,20 +142,28 @@ class _Episode:
         if states != expected:
             return f"episode {info.episode_id} is not completely received: {states} of {expected} states"
         decisions = len(self.decision_steps())
-        if info.phase in decision_phases and decisions != info.steps:
+        if info.phase in decision_phases and decisions < info.steps and wait_left_s > 0.0:
             return (f"episode {info.episode_id} is not completely received: {decisions} of "
-                    f"{info.steps} decisions of the learner")
+                    f"{info.steps} decisions of the learner (the rest is waited for "
+                    f"{wait_left_s:.1f} s more)")
         return None
+
+    def waits_for_decisions(self, decision_phases: Sequence[str]) -> bool:
+        """Complete but for decisions that are still waited for."""
+        return self.missing(decision_phases, 0.0) is None
 
 
 class EpisodeStore:
     """Records of the most recent episodes, built from the topics' messages (module docstring)."""
 
-    def __init__(self, max_episodes: int = 500, decision_phases: Sequence[str] = DECISION_PHASES) -> None:
+    def __init__(self, max_episodes: int = 500, decision_phases: Sequence[str] = DECISION_PHASES,
+                 decision_wait: float = 2.0, clock: Callable[[], float] = time.monotonic) -> None:
         if max_episodes < 1:
             raise ValueError(f"max_episodes must be >= 1, got {max_episodes}")
         self.max_episodes = max_episodes
         self.decision_phases = tuple(decision_phases)
+        self.decision_wait = decision_wait
+        self._clock = clock
         self._episodes: OrderedDict[int, _Episode] = OrderedDict()  # oldest first
         self._pending_inputs: dict[tuple[bool, int], Odometry | BallPose] = {}  # (is odometry, stamp)
         self._pending_decisions: list[tuple[int, Step, int]] = []
@@ -183,6 +198,7 @@ class EpisodeStore:
         self.start(EpisodeInfo(info.episode_id, info.phase, info.initial, info.start_ns))
         episode = self._episodes[info.episode_id]
         episode.info = info
+        episode.heard_s = self._clock()
         for items in (episode.odometry, episode.balls):
             for stamp in [s for s in items if s > info.end_ns]:
                 self._pend(items.pop(stamp))
@@ -209,14 +225,17 @@ class EpisodeStore:
 
     def completed(self) -> list[int]:
         """The episodes that became complete since this was last asked (each reported once)."""
-        done = []
+        done, waiting = [], set()
         for episode_id in self._touched:
             episode = self._episodes.get(episode_id)
-            if (episode is not None and not episode.completed
-                    and episode.missing(self.decision_phases) is None):
+            if episode is None or episode.completed:
+                continue
+            if self._missing(episode) is None:
                 episode.completed = True
                 done.append(episode_id)
-        self._touched.clear()
+            elif episode.waits_for_decisions(self.decision_phases):
+                waiting.add(episode_id)  # complete once decision_wait has passed, message or not
+        self._touched = waiting
         return done
 
     # Messages -----------------------------------------------------------------------------
@@ -248,6 +267,7 @@ class EpisodeStore:
         episode = self._episodes.get(episode_id)
         if episode is not None and step.stamp_ns >= episode.info.start_ns:
             episode.decisions[step.stamp_ns] = (step, memory_revision)
+            episode.heard_s = self._clock()
             if episode.info.end_ns is not None:
                 self._touched.add(episode_id)
             return
@@ -266,7 +286,7 @@ class EpisodeStore:
 
     def is_complete(self, episode_id: int) -> bool:
         episode = self._episodes.get(episode_id)
-        return episode is not None and episode.missing(self.decision_phases) is None
+        return episode is not None and self._missing(episode) is None
 
     def record(self, episode_id: int) -> EpisodeRecord:
         """The complete record of an episode.
@@ -276,7 +296,7 @@ class EpisodeStore:
                 missing), or its ball poses are in a frame the odometry does not give.
         """
         episode = self._episode(episode_id)
-        missing = episode.missing(self.decision_phases)
+        missing = self._missing(episode)
         if missing is not None:
             raise EpisodeError(missing)
         info = episode.info
@@ -293,6 +313,11 @@ class EpisodeStore:
             ball=np.array([(s.ball_x, s.ball_y) for s in states]).reshape(-1, 2),
             decisions=tuple(step for step, _ in episode.decision_steps()),
         )
+
+    def _missing(self, episode: _Episode) -> str | None:
+        if episode.completed:
+            return None  # reported complete (or restored): an END of the history changes nothing
+        return episode.missing(self.decision_phases, episode.heard_s + self.decision_wait - self._clock())
 
     def frame_id(self, episode_id: int) -> str:
         """The frame of an episode's odometry (of its first state): that of its record's poses.

@@ -72,6 +72,17 @@ def check_ranges(ranges: Sequence[CritiqueRange], duration_ns: int) -> None:
                 raise RangeError(f"ranges {a} and {b} overlap with different labels")
 
 
+def undecided_in_ranges(record: EpisodeRecord, ranges: Sequence[CritiqueRange]) -> list[float]:
+    """The times (s from the episode's start) of the states in the ranges that have no decision of
+    the learner, which steps_in_ranges therefore cannot label: the gaps of a record completed
+    without some of its decisions (episode.py). The last state, which no decision answers, is in
+    none."""
+    decided = {step.stamp_ns for step in record.decisions}
+    relative = [int(s) - record.start_ns for s in record.stamps_ns[:-1] if int(s) not in decided]
+    return [t / 1e9 for t in relative
+            if any(seconds_to_ns(r.start) <= t < seconds_to_ns(r.end) for r in ranges)]
+
+
 def steps_in_ranges(record: EpisodeRecord, ranges: Sequence[CritiqueRange]) -> tuple[list[int], list[float]]:
     """The decision steps the ranges cover (by step index, in order) and the label of each.
 
