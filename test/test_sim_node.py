@@ -473,10 +473,14 @@ def test_realtime_stops_the_robot_when_commands_stop(realtime: Simulator) -> Non
 
 
 def test_realtime_commands_between_episodes_are_ignored(realtime: Simulator) -> None:
-    """After the END, the simulator publishes the final state at the control rate, like a base at
-    rest, and commands do not move it."""
+    """After the END, the simulator publishes the final pose with a zero twist at the control
+    rate, like a base at rest, and commands do not move it."""
     response = realtime.reset("test", initial=LEAVING)
-    end = wait_for(lambda: realtime.event(response.episode_id, EpisodeEvent.END), TIMEOUT)
+
+    def commanded_until_end() -> EpisodeEvent | None:  # the robot moving as the episode ends
+        realtime.send(Command(1.0, 0.5), 0)
+        return realtime.event(response.episode_id, EpisodeEvent.END)
+    end = wait_for(commanded_until_end, TIMEOUT, interval=0.04)
     assert end is not None and end.outcome == EpisodeEvent.OUTCOME_OUT_OF_BOUNDS
     end_ns = to_ns(end.end_stamp)
 
@@ -489,7 +493,35 @@ def test_realtime_commands_between_episodes_are_ignored(realtime: Simulator) -> 
         return len(after_end()) >= 10
     assert wait_for(commanded_until_ten_states_after_end, TIMEOUT, interval=0.04)
     final = wait_for(lambda: realtime.odometry.get(end_ns), TIMEOUT)
+    assert final.twist.twist.linear.x != 0.0
     for msg in after_end():
-        assert msg.pose.pose == final.pose.pose and msg.twist.twist == final.twist.twist
+        assert msg.pose.pose == final.pose.pose
+        assert (msg.twist.twist.linear.x, msg.twist.twist.angular.z) == (0.0, 0.0)
+    last_ns = to_ns(after_end()[-1].header.stamp)
+    with realtime.lock:
+        assert realtime.balls[last_ns].pose == realtime.balls[end_ns].pose
     assert realtime.process.poll() is None
     assert realtime.reset("test", "test", 0).success
+
+
+def test_realtime_publishes_the_robot_at_rest_before_the_first_episode(
+        test_node: Node, tmp_path: Path) -> None:
+    """Like a base driver: odometry at the control rate from the start, the robot at the odom
+    origin with a zero twist; no ball before an episode has placed one."""
+    namespace = "/at_rest"
+    arguments = ros_arguments([parameter_file(tmp_path, namespace, {"clock_mode": "realtime"})],
+                              remaps={"__ns": namespace})
+    process = node_process("lfd_sim", "simulator", arguments=arguments, log_dir=tmp_path).start()
+    try:
+        simulator = Simulator(test_node, process, namespace, False)
+        assert wait_for(lambda: len(simulator.odometry) >= 5, TIMEOUT), "no odometry before an episode"
+        with simulator.lock:
+            resting = list(simulator.odometry.values())
+            assert not simulator.balls
+    finally:
+        process.stop()
+    for msg in resting:
+        position, twist = msg.pose.pose.position, msg.twist.twist
+        assert (position.x, position.y, msg.pose.pose.orientation.w) == (0.0, 0.0, 1.0)
+        assert (twist.linear.x, twist.angular.z) == (0.0, 0.0)
+        assert (msg.header.frame_id, msg.child_frame_id) == ("odom", "base_link")

@@ -39,6 +39,7 @@ from rosgraph_msgs.msg import Clock
 from lfd_msgs.msg import EpisodeEvent
 from lfd_msgs.srv import Reset
 from lfd_sim import initial_conditions
+from lfd_sim.dynamics import RobotState
 from lfd_sim.messages import episode_event_msg, initial_condition_from_msg, initial_condition_msg
 from lfd_sim.world import (
     EpisodeInfo,
@@ -52,6 +53,7 @@ from lfd_sim.world import (
 
 PHASES = ("train", "critique", "test", "teacher")
 _IDLE_CLOCK_PERIOD = 0.1  # s of wall time
+RESTING = RobotState(0.0, 0.0, 0.0, 0.0, 0.0)  # the robot before the first episode: the odom origin
 _WORLD_PARAMETERS = {  # beside declare_shared's; WorldConfig checks how they fit together
     "alpha": (0.99, "Eq. 7: the ball's velocity decays by this once per step",
               {"at_least": 0.0, "at_most": 1.0}),
@@ -83,15 +85,18 @@ class StateMessages:
 
     def fill(self, state: WorldState, stamp_ns: int) -> None:
         """Odometry (the twist in base_link) and ball of this state, stamped stamp_ns."""
-        set_time(self.odometry.header.stamp, stamp_ns)
-        pose = self.odometry.pose.pose
-        pose.position.x, pose.position.y = state.robot.x, state.robot.y
-        o = pose.orientation
-        o.x, o.y, o.z, o.w = quaternion_from_yaw(state.robot.theta)
-        twist = self.odometry.twist.twist
-        twist.linear.x, twist.angular.z = state.robot.v, state.robot.omega
+        self.fill_robot(state.robot, stamp_ns)
         set_time(self.ball.header.stamp, stamp_ns)
         self.ball.pose.position.x, self.ball.pose.position.y = state.ball.x, state.ball.y
+
+    def fill_robot(self, robot: RobotState, stamp_ns: int) -> None:
+        set_time(self.odometry.header.stamp, stamp_ns)
+        pose = self.odometry.pose.pose
+        pose.position.x, pose.position.y = robot.x, robot.y
+        o = pose.orientation
+        o.x, o.y, o.z, o.w = quaternion_from_yaw(robot.theta)
+        twist = self.odometry.twist.twist
+        twist.linear.x, twist.angular.z = robot.v, robot.omega
 
 
 class SimulatorNode(Node):
@@ -187,8 +192,7 @@ class SimulatorNode(Node):
     def _on_tick(self) -> None:
         now = self.get_clock().now().nanoseconds
         if self.episode is None:
-            if self.world.state is not None:  # like a base at rest, keep publishing odometry
-                self._publish_state(self.world.state, now)
+            self._publish_rest(now)
             return
         if self._command_ns is None or now - self._command_ns > self.cmd_timeout_ns:
             self._command = STOP
@@ -279,6 +283,19 @@ class SimulatorNode(Node):
         self._messages.fill(state, stamp_ns)
         self.odom_publisher.publish(self._messages.odometry)
         self.ball_publisher.publish(self._messages.ball)
+
+    def _publish_rest(self, stamp_ns: int) -> None:
+        """Between episodes in real time, like a base driver at rest: the robot's pose (at the
+        origin before the first episode) with a zero twist, and the ball where it lies (none
+        before the first episode). In lockstep the clock stands still between episodes, and a
+        state stamped again with the last one's stamp would be taken for it: none is sent."""
+        state = self.world.state
+        robot = RESTING if state is None else replace(state.robot, v=0.0, omega=0.0)
+        self._messages.fill_robot(robot, stamp_ns)
+        self.odom_publisher.publish(self._messages.odometry)
+        if state is not None:
+            set_time(self._messages.ball.header.stamp, stamp_ns)
+            self.ball_publisher.publish(self._messages.ball)
 
     def _publish_clock(self) -> None:
         set_time(self._messages.clock.clock, self._time_ns)
