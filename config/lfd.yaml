@@ -43,7 +43,7 @@ simulator:
     # 2-3 s, so 6 s leaves any interception that is at all timely room to happen.
     time_limit: 6.0
     # The stored initial-condition sets (section 5.4), generated once from a seed.
-    initial_conditions: config/initial_conditions.csv
+    initial_conditions: initial_conditions.csv  # relative to this file, as every path in it
     # realtime: step on the wall clock at control_rate. lockstep: publish /clock (sim time)
     # and step as soon as the command for the current step has arrived (or lockstep_timeout).
     clock_mode: realtime
@@ -138,7 +138,7 @@ page:
     # requests cannot pile up calls on the critic or learner.
     max_calls: 8
     # The file whose simulator section gives the world drawn (bounds, interception distance).
-    world_parameters: config/lfd.yaml
+    world_parameters: lfd.yaml
 
 # The scene for Foxglove or RViz (lfd_critic/scene_node.py, config/foxglove_layout.json).
 scene:
@@ -148,7 +148,7 @@ scene:
     # Hz of steady time: a view needs no more, and a lockstep run is not slowed by it.
     publish_rate: 10.0
     critic: /critic
-    world_parameters: config/lfd.yaml
+    world_parameters: lfd.yaml
 
 # The automated critic's thresholds (lfd_critic/auto_critic.py explains each rule). No node has
 # this name: `teach auto` and the headless experiment read the section from this file.

@@ -16,8 +16,8 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-import yaml
 from lfd_experiment.graph import executable_path, node_process, ros_arguments
+from lfd_experiment.run_directory import write_parameters
 from lfd_learner.memory import Memory, Trajectory
 from lfd_learner.memory_file import memory_bytes
 from rcl_interfaces.msg import ParameterType
@@ -55,11 +55,9 @@ def foreign_npz() -> bytes:
 
 
 def parameter_file(directory: Path, node: str, **values: object) -> Path:
-    """config/lfd.yaml with these values in the node's section."""
-    document = yaml.safe_load(CONFIG.read_text())
-    document.setdefault(node, {}).setdefault("ros__parameters", {}).update(values)
+    """config/lfd.yaml with these values in the node's section (its paths made absolute)."""
     path = directory / f"{node}-{'-'.join(values)}-{abs(hash(repr(values)))}.yaml"
-    path.write_text(yaml.safe_dump(document))
+    write_parameters(CONFIG, path, {node: values})
     return path
 
 
@@ -479,11 +477,9 @@ def test_bad_input_is_one_line_and_a_failure(
 def test_an_integer_is_taken_where_a_float_is_declared(node_processes: list, tmp_path: Path) -> None:
     """Issue 13: `control_rate: 25`, as a person writes it, killed the learner, the simulator and
     the teacher (InvalidParameterTypeException). The nodes start, with the parameter a double."""
-    document = yaml.safe_load(CONFIG.read_text())
-    document["/**"]["ros__parameters"]["control_rate"] = 25
-    document["learner"]["ros__parameters"].update(memory_file=str(tmp_path / "memory.npz"), kappa=1)
     params = tmp_path / "integers.yaml"
-    params.write_text(yaml.safe_dump(document))
+    write_parameters(CONFIG, params, {"/**": {"control_rate": 25},
+                                      "learner": {"memory_file": str(tmp_path / "memory.npz"), "kappa": 1}})
     names = {"learner": "lfd_learner", "simulator": "lfd_sim", "teacher": "lfd_sim"}
     for executable, package in names.items():
         node_processes.append(

@@ -12,6 +12,7 @@ setup(
         ("share/ament_index/resource_index/packages", [f"resource/{package_name}"]),
         (f"share/{package_name}", ["package.xml"]),
         (f"share/{package_name}/web", sorted(str(p) for p in Path("web").iterdir())),
+        (f"share/{package_name}/config", ["../../config/foxglove_layout.json"]),
     ],
     install_requires=["setuptools"],
     zip_safe=True,

@@ -14,6 +14,8 @@
   <exec_depend>lfd_sim</exec_depend>
   <exec_depend>lfd_critic</exec_depend>
   <exec_depend>lfd_bag</exec_depend>
+  <exec_depend>launch</exec_depend>
+  <exec_depend>launch_ros</exec_depend>
   <exec_depend>python3-matplotlib</exec_depend>
   <exec_depend>python3-yaml</exec_depend>
 

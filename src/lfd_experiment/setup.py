@@ -9,6 +9,8 @@ setup(
     data_files=[
         ("share/ament_index/resource_index/packages", [f"resource/{package_name}"]),
         (f"share/{package_name}", ["package.xml"]),
+        (f"share/{package_name}/launch", ["launch/lfd.launch.py"]),
+        (f"share/{package_name}/config", ["../../config/methods.yaml", "../../config/teachers.yaml"]),
     ],
     install_requires=["setuptools"],
     zip_safe=True,

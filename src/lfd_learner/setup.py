@@ -9,6 +9,8 @@ setup(
     data_files=[
         ("share/ament_index/resource_index/packages", [f"resource/{package_name}"]),
         (f"share/{package_name}", ["package.xml"]),
+        # The graph's parameter file and the stored condition sets it names (parameter_file.py).
+        (f"share/{package_name}/config", ["../../config/lfd.yaml", "../../config/initial_conditions.csv"]),
     ],
     install_requires=["setuptools"],
     zip_safe=True,

@@ -18,6 +18,7 @@ from pathlib import Path
 from lfd_learner.atomic_file import write_atomically
 from lfd_learner.memory import LOOKUPS, Memory
 from lfd_learner.memory_file import MemoryFileError, load_memory, save_memory
+from lfd_learner.parameter_file import installed_config
 
 from lfd_bag.bag_contents import TOPICS, OfflineError, Sync, parse_remaps
 from lfd_bag.bag_reader import BagReadError
@@ -42,7 +43,7 @@ def _parser() -> argparse.ArgumentParser:
     common = argparse.ArgumentParser(add_help=False)
     common.add_argument("bags", nargs="+", type=Path, metavar="BAG",
                         help="bag directories (or .mcap files), read in the order given")
-    common.add_argument("--params", type=Path, default=Path("config/lfd.yaml"), metavar="FILE",
+    common.add_argument("--params", type=Path, default=installed_config("lfd.yaml"), metavar="FILE",
                         help="ROS 2 parameter file with the learner's settings: control_rate, "
                              "v_max, omega_max, v_dot_max, omega_dot_max, lookup, kappa, cap, "
                              "record_phases (default: %(default)s)")

@@ -39,7 +39,7 @@ from pathlib import Path
 
 import rclpy
 from lfd_learner.nodes import REPLAY_CLOCK_QOS, STARTUP_ERRORS, exit_with_error
-from lfd_learner.parameters import declare
+from lfd_learner.parameters import declare, path_parameter
 from rclpy.duration import Duration
 from rclpy.node import Node
 from rclpy.parameter import Parameter
@@ -69,7 +69,8 @@ class Player(Node):
 
     def __init__(self) -> None:
         super().__init__("player")
-        bag = declare(self, "bag", "", "the bag directory or .mcap file to replay")
+        bag = declare(self, "bag", "", "the bag directory or .mcap file to replay") \
+            and path_parameter(self, "bag")
         self._rate = declare(self, "rate", 1.0, "speed against the recording's (0: as fast as "
                              "possible)", at_least=0.0)
         wanted = set(declare(self, "topics", [], "topics to replay (empty: all)",

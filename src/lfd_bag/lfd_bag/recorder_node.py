@@ -39,7 +39,7 @@ from typing import Any
 
 import rclpy
 from lfd_learner.nodes import STARTUP_ERRORS, exit_with_error
-from lfd_learner.parameters import declare
+from lfd_learner.parameters import declare, path_parameter
 from rclpy.clock import Clock, ClockType
 from rclpy.exceptions import InvalidTopicNameException
 from rclpy.executors import ExternalShutdownException
@@ -113,8 +113,10 @@ class Recorder(Node):
 
     def __init__(self) -> None:
         super().__init__("recorder")
-        output = declare(self, "output", "", "the bag directory (default: lfd_<date-time>)")
-        output = output or time.strftime("lfd_%Y_%m_%d-%H_%M_%S")
+        # As ros2 bag record: by default a new directory in the working directory.
+        given = declare(self, "output", "", "the bag directory (default: lfd_<date-time>)")
+        output = path_parameter(self, "output") if given else \
+            Path(time.strftime("lfd_%Y_%m_%d-%H_%M_%S")).absolute()
         requested = declare(self, "topics", [], "topics to record (empty: all); relative names "
                             "in the node's namespace", type_=Parameter.Type.STRING_ARRAY)
         try:
@@ -139,7 +141,7 @@ class Recorder(Node):
             (lambda: self.get_clock().now().nanoseconds) if self._use_sim_time else time.time_ns
         )
 
-        self._writer = BagWriter(Path(output), compression=compression, chunk_size=chunk_size)
+        self._writer = BagWriter(output, compression=compression, chunk_size=chunk_size)
         self._recorded: dict[str, _TopicRecorder] = {}
         self._skipped: set[str] = set()
         # On the steady clock, not the node's: on sim time a clock that stands still (lockstep

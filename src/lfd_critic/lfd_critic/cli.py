@@ -25,7 +25,7 @@ from typing import Any
 import numpy as np
 import rclpy
 from lfd_learner.messages import to_ns
-from lfd_learner.parameter_file import ParameterFileError, node_parameters
+from lfd_learner.parameter_file import ParameterFileError, installed_config, node_parameters
 from lfd_sim.world import Outcome, WorldConfig
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
@@ -197,7 +197,7 @@ def parser() -> argparse.ArgumentParser:
     command.set_defaults(run=episodes)
 
     def with_parameters(command: argparse.ArgumentParser) -> None:
-        command.add_argument("--parameters", type=Path, default=Path("config/lfd.yaml"),
+        command.add_argument("--parameters", type=Path, default=installed_config("lfd.yaml"),
                              help="the graph's parameter file (default config/lfd.yaml)")
 
     command = commands.add_parser("draw", help="draw an episode to a PNG")

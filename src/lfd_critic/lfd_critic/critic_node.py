@@ -43,13 +43,12 @@ import contextlib
 import threading
 import time
 from datetime import UTC, datetime
-from pathlib import Path
 
 from geometry_msgs.msg import PoseStamped
 from lfd_learner.learner import NOT_ENDED
 from lfd_learner.messages import to_time
 from lfd_learner.nodes import EVENT_QOS, spin
-from lfd_learner.parameters import declare
+from lfd_learner.parameters import declare, path_parameter
 from lfd_learner.serialized import ball_from_data, decision_from_data, odometry_from_data
 from lfd_sim.messages import episode_event_msg, episode_info_from_msg
 from nav_msgs.msg import Odometry
@@ -142,15 +141,15 @@ class CriticNode(Node):
                                   "the learner's service that applies per-step labels")
         self.learner_timeout = declare(self, "learner_timeout", 5.0, "s to wait for the learner's "
                                        "service and its answer", above=0.0)
-        log_path = Path(declare(self, "critique_log", "~/.ros/lfd/critiques.jsonl",
-                                "every accepted critique is appended here (JSON Lines)"))
+        declare(self, "critique_log", "~/.ros/lfd/critiques.jsonl",
+                "every accepted critique is appended here (JSON Lines)")
         episode_dir = declare(self, "episode_dir", "~/.ros/lfd/episodes", "the complete episodes "
                               "are kept here, for a restarted critic (empty: not kept)")
 
         self.store = EpisodeStore(max_episodes, phases, decision_wait)
         self.archive = None
         if episode_dir:
-            self.archive = EpisodeArchive(Path(episode_dir).expanduser(), max_episodes)
+            self.archive = EpisodeArchive(path_parameter(self, "episode_dir"), max_episodes)
             episodes, problems = self.archive.load()
             for episode in episodes:
                 self.store.restore(episode.record, episode.frame_id, episode.memory_revisions,
@@ -158,7 +157,7 @@ class CriticNode(Node):
             for problem in problems:
                 self.get_logger().warning(f"not restored: {problem}")
             self.get_logger().info(f"restored {len(episodes)} episodes from {self.archive.directory}")
-        self.log = CritiqueLog(log_path.expanduser())
+        self.log = CritiqueLog(path_parameter(self, "critique_log"))
         inputs = QoSProfile(depth=depth, reliability=ReliabilityPolicy.RELIABLE)
         self.create_subscription(EpisodeEvent, "lfd/episode", self._on_episode, EVENT_QOS)
         # Raw: the per-step messages are read from their bytes (lfd_learner.messages), several

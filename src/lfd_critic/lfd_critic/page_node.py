@@ -42,8 +42,8 @@ import rclpy
 from aiohttp import WSMsgType, web
 from ament_index_python.packages import get_package_share_directory
 from lfd_learner.nodes import EVENT_QOS, STARTUP_ERRORS, STATUS_QOS, exit_with_error
-from lfd_learner.parameter_file import node_parameters
-from lfd_learner.parameters import declare
+from lfd_learner.parameter_file import installed_config, node_parameters
+from lfd_learner.parameters import declare, path_parameter
 from lfd_sim.messages import episode_info_from_msg
 from lfd_sim.world import WorldConfig
 from rclpy.client import Client
@@ -91,8 +91,9 @@ class PageNode(Node):
         self.call_timeout = declare(self, "call_timeout", 15.0, "s to wait for a service's answer",
                                     above=0.0)
         self.max_calls = declare(self, "max_calls", 8, "service calls under way at once", at_least=1)
-        world_file = Path(declare(self, "world_parameters", "config/lfd.yaml",
-                                  "the parameter file the world (bounds, limits) is read from"))
+        declare(self, "world_parameters", str(installed_config("lfd.yaml")),
+                "the parameter file the world (bounds, limits) is read from")
+        world_file = path_parameter(self, "world_parameters")
         self.world = WorldConfig.from_parameters(node_parameters(world_file, "simulator"))
 
         self.list_episodes = self.create_client(ListEpisodes, f"{critic}/list_episodes")

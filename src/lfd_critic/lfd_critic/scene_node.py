@@ -14,14 +14,13 @@ outside episodes (a real base). A critique published on lfd/critique is drawn fr
 from __future__ import annotations
 
 from collections import deque
-from pathlib import Path
 
 import numpy as np
 from geometry_msgs.msg import Point, PoseStamped
 from lfd_learner.messages import to_time
 from lfd_learner.nodes import EVENT_QOS, SCENE_QOS, VIEW_QOS, spin
-from lfd_learner.parameter_file import node_parameters
-from lfd_learner.parameters import declare
+from lfd_learner.parameter_file import installed_config, node_parameters
+from lfd_learner.parameters import declare, path_parameter
 from lfd_learner.serialized import ball_from_data, odometry_from_data
 from lfd_sim.world import WorldConfig
 from nav_msgs.msg import Odometry
@@ -59,8 +58,9 @@ def marker(shape: Shape, marker_id: int, frame_id: str, stamp_ns: int) -> Marker
 class SceneNode(Node):
     def __init__(self) -> None:
         super().__init__("scene")
-        world_file = Path(declare(self, "world_parameters", "config/lfd.yaml",
-                                  "the parameter file the world (bounds) is read from"))
+        declare(self, "world_parameters", str(installed_config("lfd.yaml")),
+                "the parameter file the world (bounds) is read from")
+        world_file = path_parameter(self, "world_parameters")
         world = WorldConfig.from_parameters(node_parameters(world_file, "simulator"))
         self.bounds, self.success_distance = world.bounds, world.success_distance
         trail_length = declare(self, "trail_length", 500, "poses in each trail", at_least=1)

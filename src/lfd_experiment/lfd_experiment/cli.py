@@ -36,10 +36,11 @@ import time
 from collections.abc import Sequence
 from pathlib import Path
 
+from ament_index_python.packages import get_package_share_directory
 from lfd_critic.auto_critic import AutoCriticConfig
 from lfd_learner.atomic_file import write_atomically
 from lfd_learner.messages import to_ns
-from lfd_learner.parameter_file import node_parameters
+from lfd_learner.parameter_file import installed_config, node_parameters
 from lfd_sim.oracle import OracleConfig
 from tqdm import tqdm
 
@@ -284,15 +285,17 @@ def main(argv: Sequence[str] | None = None) -> int:
     signal.signal(signal.SIGINT, signal.default_int_handler)
     signal.signal(signal.SIGTERM, signal.default_int_handler)
     argv = list(sys.argv[1:] if argv is None else argv)
+    # The defaults are the installed files (the same from any working directory).
+    experiment_config = Path(get_package_share_directory("lfd_experiment")) / "config"
     common = argparse.ArgumentParser(add_help=False)
     common.add_argument("--runs", type=Path, default=Path("runs"), help="where runs are kept")
-    common.add_argument("--parameters", type=Path, default=Path("config/lfd.yaml"))
-    common.add_argument("--initial-conditions", type=Path, default=Path("config/initial_conditions.csv"))
+    common.add_argument("--parameters", type=Path, default=installed_config("lfd.yaml"))
+    common.add_argument("--initial-conditions", type=Path, default=installed_config("initial_conditions.csv"))
     common.add_argument("--conditions", type=_count, default=0,
                         help="use only the first N conditions of each set (a short run)")
     common.add_argument("--name", help="run name (default: date, time and mode)")
-    common.add_argument("--methods-file", type=Path, default=Path("config/methods.yaml"))
-    common.add_argument("--teachers-file", type=Path, default=Path("config/teachers.yaml"))
+    common.add_argument("--methods-file", type=Path, default=experiment_config / "methods.yaml")
+    common.add_argument("--teachers-file", type=Path, default=experiment_config / "teachers.yaml")
     one = argparse.ArgumentParser(add_help=False)
     one.add_argument("--method", default="paper", help="the method (config/methods.yaml)")
     one.add_argument("--teacher", default="default", help="the teacher profile (config/teachers.yaml)")

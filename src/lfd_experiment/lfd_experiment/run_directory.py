@@ -21,6 +21,7 @@ from pathlib import Path
 from typing import Any
 
 import yaml
+from lfd_learner.parameter_file import PATH_PARAMETERS, resolve_path
 
 from lfd_experiment.metrics import EpisodeSummary
 
@@ -45,8 +46,14 @@ def point_latest(directory: Path) -> None:
 def write_parameters(source: Path, target: Path, overrides: dict[str, dict[str, Any]],
                      what: str = "") -> None:
     """The parameter file of a run: source with the run's values of some parameters (what: the
-    configuration they come from, for the file's header)."""
+    configuration they come from, for the file's header). Relative paths of source are made
+    absolute: they are relative to source's directory, not the run's."""
     document = yaml.safe_load(source.read_text())
+    for node, names in PATH_PARAMETERS.items():
+        parameters = (document.get(node) or {}).get("ros__parameters") or {}
+        for name in names:
+            if isinstance(parameters.get(name), str) and parameters[name]:
+                parameters[name] = str(resolve_path(parameters[name], source))
     for node, parameters in overrides.items():
         document.setdefault(node, {}).setdefault("ros__parameters", {}).update(parameters)
     text = (f"# Generated from {source} for this run{f' ({what})' if what else ''}; the nodes and "

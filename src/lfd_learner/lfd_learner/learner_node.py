@@ -28,7 +28,6 @@ from __future__ import annotations
 
 from collections import deque
 from dataclasses import dataclass
-from pathlib import Path
 
 import numpy as np
 from rclpy.clock import Clock, ClockType
@@ -47,7 +46,7 @@ from lfd_learner.memory import LOOKUPS, Memory
 from lfd_learner.memory_file import MemoryFileError, load_memory, save_memory
 from lfd_learner.messages import decision_msg, set_time, to_time
 from lfd_learner.nodes import COMMAND_QOS, DECISION_QOS, EVENT_QOS, STATUS_QOS, spin
-from lfd_learner.parameters import declare
+from lfd_learner.parameters import declare, path_parameter
 from lfd_learner.publishing import HeldPublisher
 from lfd_learner.serialized import command_from_data
 from lfd_msgs.msg import Decision, DemonstrationEvent, EpisodeEvent, MemoryStatus
@@ -70,9 +69,9 @@ class LearnerNode(ControllerNode):
 
     def __init__(self) -> None:
         super().__init__("learner", drive_phases=["critique", "test"], record_phases=["train"])
-        memory_file = declare(self, "memory_file", "~/.ros/lfd/memory.npz",
-                              "where M is loaded from at start and saved after every change")
-        self.memory_file = Path(memory_file).expanduser()
+        declare(self, "memory_file", "~/.ros/lfd/memory.npz",
+                "where M is loaded from at start and saved after every change")
+        self.memory_file = path_parameter(self, "memory_file")
         declare(self, "lookup", "grouped", "the paper's two lookups (grouped) or one over all six "
                 "observations (joint)", choices=tuple(LOOKUPS))
         declare(self, "kappa", 0.1, "Eq. 3: m += min(cap, kappa / D)", above=0.0)

@@ -15,8 +15,10 @@ and descriptor holding the checked value. Floats must be finite.
 from __future__ import annotations
 
 import math
+import sys
 from collections.abc import Sequence
 from dataclasses import fields
+from pathlib import Path
 from typing import Any
 
 from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
@@ -25,6 +27,7 @@ from rclpy.parameter import Parameter
 
 from lfd_learner.command import Limits
 from lfd_learner.errors import LfdLearnerError
+from lfd_learner.parameter_file import parameter_sources, resolve_path
 
 _INT64 = (-(2**63), 2**63 - 1)
 _LIMIT_UNITS = {"v_max": "m/s", "omega_max": "rad/s", "v_dot_max": "m/s^2", "omega_dot_max": "rad/s^2"}
@@ -62,6 +65,15 @@ def declare(node: Node, name: str, default: Any, description: str, *,
     node.undeclare_parameter(name)
     node.declare_parameter(name, value, descriptor, ignore_override=True)
     return value
+
+
+def path_parameter(node: Node, name: str) -> Path:
+    """The file a declared parameter names, the same from any working directory
+    (parameter_file.resolve_path): relative to the parameter file on the node's command line
+    that gave it, or, given with -p, to the working directory; a default is taken as it is."""
+    value = node.get_parameter(name).value
+    sources = parameter_sources(sys.argv, node.get_name(), node.get_namespace())
+    return resolve_path(value, sources.get(name))
 
 
 def declare_shared(node: Node) -> tuple[float, Limits, bool]:

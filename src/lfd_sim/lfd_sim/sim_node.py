@@ -22,14 +22,14 @@ refused with the reason.
 from __future__ import annotations
 
 from dataclasses import asdict, replace
-from pathlib import Path
 
 from geometry_msgs.msg import PoseStamped, Twist, TwistStamped
 from lfd_learner.command import STOP, Command
 from lfd_learner.geometry import quaternion_from_yaw
 from lfd_learner.messages import set_time, to_time
 from lfd_learner.nodes import COMMAND_QOS, EVENT_QOS, STATE_LOCKSTEP_QOS, STATE_REALTIME_QOS, spin
-from lfd_learner.parameters import declare, declare_shared
+from lfd_learner.parameter_file import installed_config
+from lfd_learner.parameters import declare, declare_shared, path_parameter
 from lfd_learner.publishing import HeldPublisher
 from lfd_learner.serialized import command_from_data
 from nav_msgs.msg import Odometry
@@ -109,8 +109,9 @@ class SimulatorNode(Node):
             {**parameters, **asdict(limits), "control_rate": rate})
         self.dt_ns = round(self.config.dt * 1e9)
         self.world = World(self.config)
-        sets_file = Path(declare(self, "initial_conditions", "config/initial_conditions.csv",
-                                 "the stored initial-condition sets (CSV)"))
+        declare(self, "initial_conditions", str(installed_config("initial_conditions.csv")),
+                "the stored initial-condition sets (CSV)")
+        sets_file = path_parameter(self, "initial_conditions")
         self.sets = initial_conditions.load(sets_file)
         self.clock_mode = declare(self, "clock_mode", "realtime", "step on the wall clock "
                                   "(realtime) or at each command, publishing /clock (lockstep)",
