@@ -22,4 +22,5 @@ set +u
 source install/setup.bash
 set -u
 ruff check .
+mypy  # mypy.ini: the packages' modules and the launch file
 exec python -m pytest test "$@"

@@ -165,6 +165,7 @@ def run_segments(steps: Sequence[Inputs], commands: Sequence[RecordedCommand], g
     command_stamps = sorted(c.stamp_ns for c in commands)
 
     def active(stamp_ns: int) -> bool:  # a command within gap_ns of it, before or after
+        assert gap_ns is not None  # only asked with a gap
         i = bisect.bisect_left(command_stamps, stamp_ns - gap_ns)
         return i < len(command_stamps) and command_stamps[i] <= stamp_ns + gap_ns
 

@@ -221,7 +221,9 @@ class Recorder(Node):
         )
         callback = _TopicRecorder(self, self._now_ns, self._writer, topic, msg_type, self._depth)
         qos = subscription_qos(publishers, self._depth)
-        callback.subscription = self.create_subscription(msg_type, topic, callback, qos, raw=True)
+        # rclpy types a callback as taking messages; a raw subscription's takes bytes.
+        callback.subscription = self.create_subscription(msg_type, topic, callback, qos,  # type: ignore[arg-type]
+                                                         raw=True)
         self._recorded[topic] = callback
         self.get_logger().info(
             f"recording {topic} ({type_name}, {qos.reliability.name}, {qos.durability.name})"

@@ -84,7 +84,7 @@ class AutoCriticConfig:
     @classmethod
     def from_parameters(cls, parameters: Mapping[str, object]) -> AutoCriticConfig:
         """From parameters by name (config/lfd.yaml's auto_critic section); others are defaults."""
-        return cls(**{f.name: type(f.default)(parameters[f.name])  # type: ignore[call-arg]
+        return cls(**{f.name: type(f.default)(parameters[f.name])  # type: ignore[misc]
                       for f in fields(cls) if f.name in parameters})
 
 

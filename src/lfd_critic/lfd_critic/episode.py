@@ -86,8 +86,8 @@ class EpisodeRecord:
         if stamps[0] != self.start_ns or stamps[-1] != self.end_ns or (np.diff(stamps) <= 0).any():
             raise ValueError(f"episode {self.episode_id}: states must be stamped in increasing order "
                              f"from start ({self.start_ns} ns) to end ({self.end_ns} ns)")
-        stamps = [step.stamp_ns for step in self.decisions]
-        if stamps != sorted(set(stamps)) or any(not self.start_ns <= s < self.end_ns for s in stamps):
+        decided = [step.stamp_ns for step in self.decisions]
+        if decided != sorted(set(decided)) or any(not self.start_ns <= s < self.end_ns for s in decided):
             raise ValueError(f"episode {self.episode_id}: decisions must be in stamp order, "
                              "stamped in [start, end)")
         object.__setattr__(self, "outcome", Outcome(self.outcome))
@@ -119,7 +119,10 @@ class _Episode:
         return self.info.start_ns <= stamp_ns and (end is None or stamp_ns <= end)
 
     def add_input(self, item: Odometry | BallPose) -> None:
-        (self.odometry if isinstance(item, Odometry) else self.balls)[item.stamp_ns] = item
+        if isinstance(item, Odometry):
+            self.odometry[item.stamp_ns] = item
+        else:
+            self.balls[item.stamp_ns] = item
 
     def state_stamps(self) -> list[int]:
         """Stamps with both odometry and a ball pose: the states."""
@@ -300,6 +303,7 @@ class EpisodeStore:
         if missing is not None:
             raise EpisodeError(missing)
         info = episode.info
+        assert info.end_ns is not None  # complete: its END arrived
         stamps = episode.state_stamps()
         try:
             states = [pair(episode.odometry[s], episode.balls[s]) for s in stamps]

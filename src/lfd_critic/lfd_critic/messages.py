@@ -58,6 +58,8 @@ def fill_get_episode(response: GetEpisode.Response, info: EpisodeInfo, record: E
 def record_from_response(response: GetEpisode.Response) -> EpisodeRecord:
     """The record in a GetEpisode answer (its labels: response.g, NaN where never critiqued)."""
     info = episode_info_from_msg(response.episode)
+    if info.end_ns is None:
+        raise ValueError(f"episode {info.episode_id}: a GetEpisode answer of a running episode")
     robot_poses, ball_poses = response.robot_path.poses, response.ball_path.poses
     robot = [(p.pose.position.x, p.pose.position.y,
               yaw_from_quaternion(p.pose.orientation.x, p.pose.orientation.y, p.pose.orientation.z,

@@ -103,7 +103,7 @@ class PageNode(Node):
         self.demonstrate = self.create_client(SetBool, f"{learner}/demonstrate")
         self.memory: dict[str, Any] | None = None
         self.demonstration: dict[str, Any] | None = None
-        self.changed: Callable[[], None] = lambda: None  # set by the server: push the state
+        self.changed: Callable[[], object] = lambda: None  # set by the server: push the state
         self.create_subscription(MemoryStatus, "lfd/memory", self._on_memory, STATUS_QOS)
         self.create_subscription(DemonstrationEvent, "lfd/demonstration", self._on_demonstration,
                                  EVENT_QOS)
@@ -134,9 +134,16 @@ class PageServer:
         node.changed = lambda: self.loop.call_soon_threadsafe(self._push)
         self.app = web.Application(client_max_size=MAX_BODY, middlewares=[self._errors])
         web_root = Path(get_package_share_directory("lfd_critic")) / "web"
+
+        async def index(request: web.Request) -> web.StreamResponse:
+            return web.FileResponse(web_root / "index.html")
+
+        async def no_icon(request: web.Request) -> web.StreamResponse:
+            return web.Response(status=204)
+
         self.app.add_routes([
-            web.get("/", lambda request: web.FileResponse(web_root / "index.html")),
-            web.get("/favicon.ico", lambda request: web.Response(status=204)),
+            web.get("/", index),
+            web.get("/favicon.ico", no_icon),
             web.get("/api/episodes", self._episodes),
             web.get("/api/episodes/{episode_id}", self._episode),
             web.post("/api/critique", self._critique),
@@ -165,8 +172,10 @@ class PageServer:
             answered = self.loop.create_future()
 
             def done(future: Any) -> None:
-                self.loop.call_soon_threadsafe(
-                    lambda: answered.done() or answered.set_result(future.result()))
+                def answer() -> None:
+                    if not answered.done():
+                        answered.set_result(future.result())
+                self.loop.call_soon_threadsafe(answer)
 
             future = client.call_async(request)
             future.add_done_callback(done)

@@ -14,6 +14,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 from lfd_sim.world import Bounds
@@ -74,7 +75,7 @@ def episode_figure(record: EpisodeRecord, labels: np.ndarray, bounds: Bounds, su
     axes.add_patch(Circle(meet, success_distance, fill=False, edgecolor=INTERCEPTION, linewidth=1.5,
                           linestyle="--"))
     axes.plot(ball[:, 0], ball[:, 1], color=BALL, linewidth=2.0, marker=".", markersize=3)
-    axes.add_collection(LineCollection(np.stack([robot[:-1], robot[1:]], axis=1), colors=colours,
+    axes.add_collection(LineCollection(list(np.stack([robot[:-1], robot[1:]], axis=1)), colors=colours,
                                        linewidths=2.5))
     axes.scatter(robot[:-1, 0], robot[:-1, 1], c=colours, s=6, zorder=3)
     _arrows(axes, ball, [BALL] * (len(ball) - 1))
@@ -147,7 +148,7 @@ def _view(axes: Axes, points: np.ndarray, bounds: Bounds) -> float:
 
 
 def _legend(success_distance: float) -> list[Line2D]:
-    def line(colour: str, label: str, **style: object) -> Line2D:
+    def line(colour: str, label: str, **style: Any) -> Line2D:
         return Line2D([], [], color=colour, label=label, **style)
 
     return [

@@ -38,7 +38,8 @@ class Shape:
 def colour(name: str, alpha: float = 1.0) -> Colour:
     """The colour of a matplotlib name or hex string, at float32 (std_msgs/ColorRGBA's) precision."""
     r, g, b, _ = to_rgba(name)
-    return tuple(float(np.float32(value)) for value in (r, g, b, alpha))
+    f32 = np.float32
+    return float(f32(r)), float(f32(g)), float(f32(b)), float(f32(alpha))
 
 
 def bounds_shape(bounds: Bounds) -> Shape:

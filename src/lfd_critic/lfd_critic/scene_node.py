@@ -27,9 +27,11 @@ from nav_msgs.msg import Odometry
 from rclpy.clock import Clock, ClockType
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
+from rclpy.task import Future
 from std_msgs.msg import ColorRGBA
 from visualization_msgs.msg import Marker, MarkerArray
 
+from lfd_critic.episode import EpisodeRecord
 from lfd_critic.messages import record_from_response
 from lfd_critic.scene import Shape, scene
 from lfd_msgs.msg import Critique, EpisodeEvent
@@ -71,7 +73,7 @@ class SceneNode(Node):
         self.ball: deque[tuple[float, float]] = deque(maxlen=trail_length)
         self.frame_id = "odom"
         self.stamp_ns = 0
-        self.critiqued = None
+        self.critiqued: tuple[EpisodeRecord, np.ndarray] | None = None
         self.changed = True
         self.publisher = self.create_publisher(MarkerArray, "lfd/scene", SCENE_QOS)
         self.get_episode = self.create_client(GetEpisode, f"{critic}/get_episode")
@@ -106,7 +108,7 @@ class SceneNode(Node):
         future = self.get_episode.call_async(GetEpisode.Request(episode_id=msg.episode_id))
         future.add_done_callback(self._on_episode_answer)
 
-    def _on_episode_answer(self, future: object) -> None:
+    def _on_episode_answer(self, future: Future) -> None:
         response = future.result()
         if not response.success:
             self.get_logger().warning(f"the critiqued episode is not drawn: {response.message}")

@@ -33,8 +33,9 @@ import signal
 import sys
 import tempfile
 import time
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from pathlib import Path
+from typing import Any
 
 from ament_index_python.packages import get_package_share_directory
 from lfd_critic.auto_critic import AutoCriticConfig
@@ -137,8 +138,9 @@ def run_study(args: argparse.Namespace, chosen: list[Configuration], pool: Pool,
     """Every configuration on every seed (and the oracle on every seed's sets) over the pool:
     the results by configuration and seed, the oracle's success by set and seed, the failures
     (run key: reason), and the runs' own wall and CPU times added up."""
-    calls = {f"{c.key}/seed-{seed}": (run_task, (spec(args, c, seed), directory / c.key / f"seed-{seed}"))
-             for c in chosen for seed in args.seeds}
+    calls: dict[str, tuple[Callable[..., Any], tuple[Any, ...]]] = {
+        f"{c.key}/seed-{seed}": (run_task, (spec(args, c, seed), directory / c.key / f"seed-{seed}"))
+        for c in chosen for seed in args.seeds}
     if oracle:
         calls |= {f"oracle/seed-{seed}": (oracle_task, (spec(args, chosen[0], seed),
                                                         directory / "oracle" / f"seed-{seed}"))
@@ -148,7 +150,7 @@ def run_study(args: argparse.Namespace, chosen: list[Configuration], pool: Pool,
     failures: dict[str, str] = {}
     runs_time = runs_cpu = 0.0
     bar = progress_bar(len(calls), "run")
-    outcomes = pool.run(calls)
+    outcomes = pool.run(calls)  # a generator: closed at the end
     try:
         for key, outcome, seconds, cpu in outcomes:
             bar.update()

@@ -16,7 +16,7 @@ import time
 from collections.abc import Callable, Iterable, Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import TYPE_CHECKING
+from typing import IO, TYPE_CHECKING
 
 from ament_index_python.packages import get_package_prefix
 
@@ -109,7 +109,8 @@ class NodeProcess:
     _process: subprocess.Popen[bytes] | None = field(default=None, init=False, repr=False)
 
     def start(self) -> NodeProcess:
-        log = open(self.log_path, "ab") if self.log_path else subprocess.DEVNULL  # noqa: SIM115
+        log: IO[bytes] | int = (open(self.log_path, "ab") if self.log_path  # noqa: SIM115
+                                else subprocess.DEVNULL)
         try:
             self._process = subprocess.Popen(
                 self.command,
@@ -121,7 +122,7 @@ class NodeProcess:
                 preexec_fn=_stop_with(os.getpid()),
             )
         finally:
-            if self.log_path:
+            if not isinstance(log, int):
                 log.close()
         return self
 

@@ -33,12 +33,13 @@ from __future__ import annotations
 import math
 from collections.abc import Sequence
 from dataclasses import asdict, dataclass
+from typing import Any
 
 from lfd_sim.world import Outcome
 
 from lfd_experiment.errors import LfdExperimentError
 
-PAPER = {
+PAPER: dict[str, Any] = {
     "success": {"critiq": {"initial": 55.00, "final": 71.67, "teacher": 61.67},
                 "test": {"initial": 56.00, "final": 70.00, "teacher": 62.00}},
     "improvement": {"critiq": {"over_self": 30.31, "over_teacher": 16.22},

@@ -13,7 +13,7 @@ from __future__ import annotations
 
 import multiprocessing
 import time
-from collections.abc import Callable, Iterator, Mapping
+from collections.abc import Callable, Generator, Iterator, Mapping
 from concurrent.futures import ProcessPoolExecutor, as_completed
 from typing import Any
 
@@ -47,7 +47,7 @@ class Pool:
         if jobs < 1:
             raise PoolError(f"--jobs must be at least 1, got {jobs}")
         self.jobs = jobs
-        self._client = None
+        self._client: Any = None  # a distributed.Client, imported only with a scheduler
         self._executor = None
         if scheduler is not None:
             self._client = _connect(scheduler)
@@ -62,7 +62,7 @@ class Pool:
             return f"Dask scheduler {self._client.scheduler.address}"
         return f"{self.jobs} process{'es' if self.jobs > 1 else ''}"
 
-    def run(self, calls: Calls) -> Iterator[tuple[str, Outcome, float, float]]:
+    def run(self, calls: Calls) -> Generator[tuple[str, Outcome, float, float]]:
         if self._client is not None:
             yield from self._run_dask(calls)
         elif self._executor is not None:

@@ -43,6 +43,7 @@ class ProtocolConfig:
 
 
 def summary(info: EpisodeInfo) -> EpisodeSummary:
+    assert info.end_ns is not None  # an episode that ended
     return EpisodeSummary(info.episode_id, info.phase, info.initial.set, info.initial.index,
                           int(info.outcome), (info.end_ns - info.start_ns) / 1e9)
 

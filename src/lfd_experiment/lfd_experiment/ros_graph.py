@@ -88,9 +88,9 @@ class RosGraph:
                 self._check_processes()
                 raise GraphError(f"{client.srv_name} did not come up in {TIMEOUT} s")
         expected = dict(ENDPOINTS)
-        expected["/lfd/memory"] = (("learner",), ("experiment",))
+        expected["/lfd/memory"] = (frozenset({"learner"}), frozenset({"experiment"}))
         if record:  # the recorder subscribes to each topic once it has a publisher
-            expected = {topic: (publishers, {*subscribers, "recorder"})
+            expected = {topic: (publishers, subscribers | {"recorder"})
                         for topic, (publishers, subscribers) in expected.items()}
         try:
             wait_for_endpoints(self.node, expected, TIMEOUT)

@@ -11,6 +11,7 @@ import sys
 import time
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
 from lfd_critic.auto_critic import AutoCritic, AutoCriticConfig
 from lfd_critic.episode import EpisodeRecord
@@ -24,7 +25,7 @@ from lfd_experiment.examples import draw_examples
 from lfd_experiment.headless import HeadlessGraph
 from lfd_experiment.methods import Configuration
 from lfd_experiment.metrics import EpisodeSummary, IncompleteRun, Results, percent, summarize
-from lfd_experiment.protocol import Progress, ProtocolConfig, run_protocol
+from lfd_experiment.protocol import Graph, Progress, ProtocolConfig, run_protocol
 from lfd_experiment.report import write_report
 from lfd_experiment.run_directory import EpisodeLog, write_parameters
 from lfd_sim import initial_conditions
@@ -69,9 +70,10 @@ def condition_sets(spec: RunSpec, world: WorldConfig, directory: Path) -> dict[s
 def run_parameters(spec: RunSpec, directory: Path) -> Path:
     """The run's parameter file: the configuration's, with the run's files, lockstep and sim time."""
     path = directory / "parameters.yaml"
-    sim_time = {"use_sim_time": True}
-    overrides = {section: dict(values) for section, values in spec.configuration.overrides.items()}
-    for section, values in {
+    sim_time: dict[str, Any] = {"use_sim_time": True}
+    overrides: dict[str, dict[str, Any]] = {
+        section: dict(values) for section, values in spec.configuration.overrides.items()}
+    run_values: dict[str, dict[str, Any]] = {
         "/**": {"stamped_cmd": True},
         "simulator": {"clock_mode": "lockstep",
                       "initial_conditions": str(directory / "initial_conditions.csv")},
@@ -80,7 +82,8 @@ def run_parameters(spec: RunSpec, directory: Path) -> Path:
         "critic": {**sim_time, "critique_log": str(directory / "critiques.jsonl"),
                    "episode_dir": str(directory / "episodes")},
         "recorder": sim_time,
-    }.items():
+    }
+    for section, values in run_values.items():
         overrides.setdefault(section, {}).update(values)
     write_parameters(spec.parameters, path, overrides,
                      f"method {spec.configuration.method}, teacher {spec.configuration.teacher}")
@@ -104,12 +107,13 @@ def run_once(spec: RunSpec, directory: Path, progress: Progress | None = None) -
         if record is not None:
             records[record.episode_id] = record
 
+    ros_graph = headless = None
     if spec.mode == "ros":
         from lfd_experiment.ros_graph import RosGraph
 
-        graph = RosGraph(directory, parameters, record=spec.record)
+        graph: Graph = (ros_graph := RosGraph(directory, parameters, record=spec.record))
     else:
-        graph = HeadlessGraph(parameters)
+        graph = (headless := HeadlessGraph(parameters))
     started, cpu = time.monotonic(), time.process_time()
     interrupted = False
     try:
@@ -119,10 +123,10 @@ def run_once(spec: RunSpec, directory: Path, progress: Progress | None = None) -
         print("\ninterrupted: keeping what was done", file=sys.stderr)
     finally:
         log.close()
-        if spec.mode == "ros":
-            graph.close()
-        else:
-            save_memory(graph.memory, directory / "memory.npz")
+        if ros_graph is not None:
+            ros_graph.close()
+        elif headless is not None:
+            save_memory(headless.memory, directory / "memory.npz")
     wall, cpu = time.monotonic() - started, time.process_time() - cpu
     memory_file = directory / "memory.npz"
     memory_size = len(load_memory(memory_file)) if memory_file.exists() else 0

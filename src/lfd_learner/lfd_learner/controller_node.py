@@ -224,7 +224,8 @@ class ControllerNode(Node):
             for inputs in pending:
                 self._on_inputs(inputs)
             return
-        ended = self.gate.on_end(msg.episode_id, to_ns(msg.end_stamp), msg.outcome, msg.steps)
+        end_ns = to_ns(msg.end_stamp)
+        ended = self.gate.on_end(msg.episode_id, end_ns, msg.outcome, msg.steps)
         if ended is None:
             return
         if not ended.begun and not self._unseen_logged:
@@ -238,7 +239,7 @@ class ControllerNode(Node):
             # Stamped as the episode's last state, which no command answers: a stop stamped
             # with the node's clock, when that lags, would count as the last step's command
             # (a recorded demonstration's, demonstration.py).
-            self._withdraw(ended.end_ns)
+            self._withdraw(end_ns)
         self.on_episode_end(ended)
 
     def _driving(self) -> bool:
@@ -257,7 +258,7 @@ class ControllerNode(Node):
             if inputs is not None:
                 self._on_inputs(inputs)
         now_ns = self.get_clock().now().nanoseconds
-        if role is Role.DRIVE and (not self.follow_episodes or self.episode.begun):
+        if role is Role.DRIVE and (self.episode is None or self.episode.begun):  # None: not following
             if self._stale(self._acted_ns):
                 self._stop_stale(now_ns)
         elif self._moving:

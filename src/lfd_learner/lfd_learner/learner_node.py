@@ -31,6 +31,7 @@ from dataclasses import dataclass
 
 import numpy as np
 from rclpy.clock import Clock, ClockType
+from rclpy.timer import Timer
 from std_srvs.srv import SetBool
 
 from lfd_learner.atomic_file import remove_orphans
@@ -105,9 +106,9 @@ class LearnerNode(ControllerNode):
         self._recording: tuple[Episode, DemonstrationRecorder] | None = None
         # Commands that arrive before the START event of their demonstration.
         self._early_commands: deque[tuple[int, Command]] = deque(maxlen=64)
-        self._grace_timer = None
+        self._grace_timer: Timer | None = None
         self._marked: MarkedDemonstration | None = None
-        self._marked_timer = None
+        self._marked_timer: Timer | None = None
 
         self.decision_publisher = HeldPublisher(self, Decision, "lfd/decision", DECISION_QOS)
         self._decision = Decision()  # refilled at every step (messages.decision_msg)
@@ -155,6 +156,7 @@ class LearnerNode(ControllerNode):
             self._recording = (episode, recorder)
 
     def on_episode_end(self, episode: Episode) -> None:
+        assert episode.end_ns is not None  # at its END
         marked = self._marked
         if marked is not None and marked.start_ns is not None and marked.end_ns is None:
             self._stop_marked(episode.end_ns, f"episode {episode.episode_id} ended")
@@ -185,11 +187,13 @@ class LearnerNode(ControllerNode):
 
     def on_observation(self, stamp_ns: int, observation: np.ndarray, episode: Episode | None) -> None:
         if self.demonstrating:
+            assert self._marked is not None  # a demonstration marked with ~/demonstrate
             self._marked.recorder.add_observation(stamp_ns, observation)
             return
-        if self._recording is not None and self._recording[0] is episode:
-            self._recording[1].add_observation(stamp_ns, observation)
-            if episode.end_ns is not None and self._demonstration_complete():
+        recording = self._recording
+        if recording is not None and recording[0] is episode:
+            recording[1].add_observation(stamp_ns, observation)
+            if recording[0].end_ns is not None and self._demonstration_complete():
                 self._finish_demonstration()
 
     def _on_teacher_command(self, data: bytes) -> None:
@@ -214,11 +218,13 @@ class LearnerNode(ControllerNode):
     def _recorded(self, episode: Episode, recorder: DemonstrationRecorder) -> tuple[int, int]:
         """Steps of the episode observed, and how many of them lack the teacher's command
         (counted only with stamped commands, which tell their step)."""
+        assert episode.end_ns is not None  # it ended
         missing = recorder.missing_commands(episode.end_ns) if self.stamped_cmd else 0
         return recorder.steps_before(episode.end_ns), missing
 
     def _demonstration_complete(self) -> bool:
         """Every step the episode took has its observation and command: it can be added."""
+        assert self._recording is not None
         episode, recorder = self._recording
         return self._recorded(episode, recorder) == (episode.steps, 0)
 
@@ -227,8 +233,6 @@ class LearnerNode(ControllerNode):
             self._grace_timer.cancel()
             self.destroy_timer(self._grace_timer)
             self._grace_timer = None
-        self._marked: MarkedDemonstration | None = None
-        self._marked_timer = None
         if self._recording is None:
             return
         episode, recorder = self._recording
@@ -288,6 +292,7 @@ class LearnerNode(ControllerNode):
         before end_ns that are still under way, for demonstration_grace s (or until the next
         start or episode), and then adds it."""
         marked = self._marked
+        assert marked is not None  # a demonstration is running
         if marked.end_ns is None:
             marked.end_ns, marked.reason = end_ns, reason
         if marked.start_ns is None:
@@ -308,6 +313,7 @@ class LearnerNode(ControllerNode):
         self.demonstrating = False
         if marked is None:
             return
+        assert marked.end_ns is not None  # stopped
         memory = self.learner.with_demonstration(marked.demonstration_id, marked.recorder, marked.end_ns)
         added = len(memory) - len(self.memory)
         if self._commit(memory):
@@ -319,6 +325,7 @@ class LearnerNode(ControllerNode):
     def _publish_mark(self, event: int, marked: MarkedDemonstration, datapoints: int = 0) -> None:
         msg = DemonstrationEvent(event=event, demonstration_id=marked.demonstration_id,
                                  datapoints=datapoints, reason=marked.reason)
+        assert marked.start_ns is not None  # its first step was taken
         set_time(msg.start_stamp, marked.start_ns)
         if marked.end_ns is not None:
             set_time(msg.end_stamp, marked.end_ns)

@@ -112,9 +112,10 @@ def command_from_cdr(data: bytes, stamped: bool) -> tuple[int | None, Command] |
             return None
         order, stamp_ns, _, offset = header
     else:
-        order, stamp_ns, offset = _CDR_BYTE_ORDER.get(bytes(data[:2])), None, 0
-        if order is None:
+        plain = _CDR_BYTE_ORDER.get(bytes(data[:2]))
+        if plain is None:
             return None
+        order, stamp_ns, offset = plain, None, 0
     (v, _, _, _, _, omega), _ = _cdr_array(data, order, offset, "d", 6)  # linear, angular
     return stamp_ns, Command(v, omega)
 

@@ -89,7 +89,8 @@ class ScaledNearestNeighbour:
                 return best_index, best
             k = min(4 * k, n)
 
-    def _nearest_of(self, candidates: list[int], z: list[float], m: Sequence[float]) -> tuple[int, float]:
+    def _nearest_of(self, candidates: list[int], z: list[float],
+                    m: np.ndarray | Sequence[float]) -> tuple[int, float]:
         """scaled_distances and its argmin with the tie rule, on scalars in the same order."""
         best_index, best = -1, math.inf
         for i in candidates:

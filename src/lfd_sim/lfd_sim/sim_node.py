@@ -22,6 +22,7 @@ refused with the reason.
 from __future__ import annotations
 
 from dataclasses import asdict, replace
+from typing import Any
 
 from geometry_msgs.msg import PoseStamped, Twist, TwistStamped
 from lfd_learner.command import STOP, Command
@@ -54,7 +55,8 @@ from lfd_sim.world import (
 PHASES = ("train", "critique", "test", "teacher")
 _IDLE_CLOCK_PERIOD = 0.1  # s of wall time
 RESTING = RobotState(0.0, 0.0, 0.0, 0.0, 0.0)  # the robot before the first episode: the odom origin
-_WORLD_PARAMETERS = {  # beside declare_shared's; WorldConfig checks how they fit together
+# Beside declare_shared's; WorldConfig checks how they fit together.
+_WORLD_PARAMETERS: dict[str, tuple[float, str, dict[str, Any]]] = {
     "alpha": (0.99, "Eq. 7: the ball's velocity decays by this once per step",
               {"at_least": 0.0, "at_most": 1.0}),
     "ball_speed_max": (2.5, "m/s: initial ball speeds above this are refused", {"above": 0.0}),
@@ -262,6 +264,7 @@ class SimulatorNode(Node):
         return initial_condition_from_msg(request.initial_condition)
 
     def _end(self, outcome: Outcome) -> None:
+        assert self.episode is not None and self.world.state is not None  # an episode runs
         self.episode_publisher.publish(self._event(outcome))
         self.get_logger().info(f"episode {self.episode.episode_id} ({self.episode.phase}): "
                                f"{outcome.name.lower()} after {self.world.state.step} steps")
@@ -272,6 +275,7 @@ class SimulatorNode(Node):
     def _event(self, outcome: Outcome | None = None) -> EpisodeEvent:
         """The running episode's START event, or (given its outcome) its END event at the state
         last published."""
+        assert self.episode is not None and self.world.state is not None  # an episode runs
         if outcome is None:
             return episode_event_msg(self.episode)
         return episode_event_msg(replace(self.episode, end_ns=self._stamp_ns, outcome=outcome,

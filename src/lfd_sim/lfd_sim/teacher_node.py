@@ -8,13 +8,15 @@ as a person with a teleop, can demonstrate instead of it.
 
 from __future__ import annotations
 
+from typing import Any
+
 from lfd_learner.controller_node import ControllerNode
 from lfd_learner.nodes import spin
 from lfd_learner.parameters import declare
 
 from lfd_sim.teacher import TeacherPolicy, TeacherRules
 
-_RULES = {  # lfd_sim/teacher.py
+_RULES: dict[str, tuple[str, dict[str, Any]]] = {  # lfd_sim/teacher.py
     "k_phi": ("rad/s of turn per rad of ball bearing", {"at_least": 0.0}),
     "k_phi_dot": ("s: rad/s of turn per rad/s of bearing drift", {"at_least": 0.0}),
     "phi_drive": ("rad: beyond this bearing, turn in place", {"above": 0.0}),

@@ -96,7 +96,7 @@ class WorldConfig:
         Raises:
             ValueError: a parameter is missing, not a number, or out of range.
         """
-        p = {}
+        p: dict[str, float] = {}
         for name in ("control_rate", "v_max", "omega_max", "v_dot_max", "omega_dot_max", "alpha",
                      "ball_speed_max", "x_min", "x_max", "y_min", "y_max", "success_distance",
                      "time_limit"):
