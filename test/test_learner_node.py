@@ -36,7 +36,10 @@ from lfd_learner.nodes import EVENT_QOS, INPUT_QOS, STATUS_QOS
 from lfd_learner.observations import ObservationTracker
 from lfd_learner.policy import NearestNeighbourPolicy
 from nav_msgs.msg import Odometry as OdometryMsg
+from rcl_interfaces.msg import SetParametersResult
+from rcl_interfaces.srv import DescribeParameters, GetParameters, SetParameters
 from rclpy.node import Node
+from rclpy.parameter import Parameter, parameter_value_to_python
 from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
 from ros_helpers import call_service, spinning_node, wait_for
 from rosgraph_msgs.msg import Clock
@@ -853,3 +856,69 @@ def test_a_late_learner_reads_the_episode_history_quietly(
     log = log_text(process)
     assert log.count("did not see run") == 1, log
     assert "ERROR" not in log and "not recorded" not in log, log
+
+
+# --- Parameters at run time ------------------------------------------------------------------
+
+
+def test_parameters_are_applied_at_run_time_or_read_only(
+        world: World, node_processes: list, tmp_path: Path) -> None:
+    """Issue 14: `ros2 param set /learner enabled false` was accepted and ignored. Now it stops
+    the robot, as /learner/enable does, and either shows in the other; kappa is checked (a bad
+    value refused with the reason, the old one kept) and the next critique uses the new one;
+    lookup is read-only, as its descriptor says, and a set of it is refused with the reason."""
+    memory_file = saved_memory(tmp_path)
+    start_learner(node_processes, tmp_path, memory_file)
+    world.wait_for_learner()
+    node = world.node
+    setting = node.create_client(SetParameters, "/learner/set_parameters")
+    getting = node.create_client(GetParameters, "/learner/get_parameters")
+    describing = node.create_client(DescribeParameters, "/learner/describe_parameters")
+
+    def set_parameter(name: str, value: object) -> SetParametersResult:
+        request = SetParameters.Request(parameters=[Parameter(name, value=value).to_parameter_msg()])
+        return call_service(setting, request, TIMEOUT).results[0]
+
+    def get(name: str) -> object:
+        answer = call_service(getting, GetParameters.Request(names=[name]), TIMEOUT)
+        return parameter_value_to_python(answer.values[0])
+
+    start_ns, run = 50 * 1_000_000_000, states(6)
+    world.start_episode(1, start_ns)
+    assert world.step(stamp_of(start_ns, 0), run[0]) != STOP
+    before = len(world.commands)
+    assert set_parameter("enabled", False).successful
+    assert wait_for(lambda: len(world.commands) > before, TIMEOUT), "no stop on disabling"
+    assert world.commands[before][1] == STOP  # at once, not at the next step
+    assert [world.step(stamp_of(start_ns, i), run[i]) for i in (1, 2)] == [STOP, STOP]
+    assert world.enable(True).success and get("enabled") is True
+    assert world.step(stamp_of(start_ns, 3), run[3]) != STOP
+    assert world.enable(False).success and get("enabled") is False
+    assert world.step(stamp_of(start_ns, 4), run[4]) == STOP
+    assert set_parameter("enabled", True).successful
+    world.end_episode(1, start_ns, 5)
+
+    for bad, reason in ((0.0, "parameter kappa: must be > 0, got 0.0"),
+                        (math.inf, "parameter kappa: must be finite, got inf"),
+                        (-1.0, "Parameter kappa out of range")):  # rclpy's, from the descriptor
+        refused = set_parameter("kappa", bad)
+        assert not refused.successful and reason in refused.reason, refused.reason
+    assert get("kappa") == 0.1
+    assert set_parameter("kappa", 0.2).successful and get("kappa") == 0.2
+    decisions = world.run_episode(2, 60 * 1_000_000_000, states(10, seed=1))
+    before_critique = load_memory(memory_file)
+    response = world.critique(2, range(10), [0.0] * 10)
+    assert response.success, response.message
+    critiqued = [CritiquedStep(np.array(d.observation), tuple(d.datapoint), 0.0) for d in decisions]
+    _, changes = critique_update(before_critique, critiqued, kappa=0.2)
+    assert list(response.m_after) == [c.m_after for c in changes]
+    assert changes != critique_update(before_critique, critiqued)[1]  # kappa 0.1 would differ
+
+    refused = set_parameter("lookup", "joint")
+    assert not refused.successful and refused.reason == "Trying to set a read-only parameter: lookup."
+    assert get("lookup") == "grouped"
+    descriptors = call_service(describing, DescribeParameters.Request(
+        names=["lookup", "memory_file", "enabled", "kappa"]), TIMEOUT).descriptors
+    assert [d.read_only for d in descriptors] == [True, True, False, False]
+    assert descriptors[3].floating_point_range[0].from_value == 0.0
+    assert descriptors[3].additional_constraints == "> 0" and "Eq. 3" in descriptors[3].description

@@ -1,6 +1,8 @@
 """The README's node command lines, run as a person would, from a directory other than the
 repository: each node starts (the simulator finds its condition sets relative to the parameter
 file) and has every value the line sets with -p, read back through its parameter service.
+Each of its parameters is described, and either applied at run time (RUN_TIME: a set of it is
+taken) or read-only (a set is refused with the reason), as its descriptor says.
 
 `ros2 run <package> <executable>` is run as the executable ros2 run finds, an
 `install/<package>/lib/<package>/<executable>` line as it is; `$config` is the installed
@@ -15,17 +17,22 @@ import re
 import shlex
 import socket
 from pathlib import Path
+from typing import Any
 
 import pytest
 import yaml
 from lfd_experiment.graph import executable_path, node_process
 from lfd_learner.parameter_file import installed_config
-from rcl_interfaces.srv import GetParameters
+from rcl_interfaces.msg import Parameter as ParameterMsg
+from rcl_interfaces.srv import DescribeParameters, GetParameters, ListParameters, SetParameters
+from rclpy.node import Node
 from rclpy.parameter import parameter_value_to_python
 from ros_helpers import call_service, spinning_node
 
 REPO = Path(__file__).resolve().parents[1]
 TIMEOUT = 60.0  # s: generous, for a machine shared with other test sessions
+RUN_TIME = {"simulator": {"cmd_timeout"}, "teacher": {"enabled", "k_phi", "k_phi_dot", "phi_drive", "d_slow"},
+            "learner": {"enabled", "kappa", "cap"}, "critic": {"learner_timeout", "decision_wait"}}
 EXECUTABLES = {"simulator": "lfd_sim", "teacher": "lfd_sim", "learner": "lfd_learner", "critic": "lfd_critic",
                "page": "lfd_critic", "scene": "lfd_critic", "recorder": "lfd_bag"}
 
@@ -61,6 +68,27 @@ def test_the_readme_has_the_node_command_lines() -> None:
     assert {"simulator", "teacher", "learner", "critic", "recorder", "page", "scene"} <= set(names)
 
 
+def check_parameters(node: Node, name: str) -> None:
+    """Every parameter of the node is described; those of RUN_TIME take a set (of the value they
+    have), the others are read-only and refuse it; use_sim_time is rclpy's own."""
+    def call(service: Any, request: Any) -> Any:
+        suffix = {ListParameters: "list_parameters", DescribeParameters: "describe_parameters",
+                  GetParameters: "get_parameters", SetParameters: "set_parameters"}[service]
+        return call_service(node.create_client(service, f"/{name}/{suffix}"), request, TIMEOUT)
+
+    run_time = RUN_TIME.get(name, set())
+    names = [n for n in call(ListParameters, ListParameters.Request()).result.names if n != "use_sim_time"]
+    descriptors = call(DescribeParameters, DescribeParameters.Request(names=names)).descriptors
+    assert [d.name for d in descriptors if not d.description] == []
+    assert {d.name for d in descriptors if not d.read_only} == run_time
+    values = call(GetParameters, GetParameters.Request(names=names)).values
+    request = SetParameters.Request(parameters=[ParameterMsg(name=n, value=v)
+                                                for n, v in zip(names, values, strict=True)])
+    results = call(SetParameters, request).results
+    refused = {n: r.reason for n, r in zip(names, results, strict=True) if not r.successful}
+    assert refused == {n: f"Trying to set a read-only parameter: {n}." for n in names if n not in run_time}
+
+
 def free_port() -> int:
     with socket.socket() as probe:
         probe.bind(("127.0.0.1", 0))
@@ -83,6 +111,7 @@ def test_a_readme_command_line_sets_what_it_says_from_anywhere(command: list[str
             request = GetParameters.Request(names=[*values, "use_sim_time"])
             answer = call_service(node.create_client(GetParameters, f"/{name}/get_parameters"), request,
                                   TIMEOUT)
+            check_parameters(node, name)
             process.check_running()
         got = dict(zip(request.names, (parameter_value_to_python(v) for v in answer.values), strict=True))
         assert {key: got[key] for key in values} == values, process.log_path.read_text()

@@ -136,11 +136,12 @@ class CriticNode(Node):
                         "subscriptions", at_least=1)
         decision_wait = declare(self, "decision_wait", 2.0, "s after an episode's END and its last "
                                 "decision that missing decisions are no longer waited for",
-                                at_least=0.0)
+                                at_least=0.0, apply=self._apply_decision_wait)
         learner_service = declare(self, "learner_service", "/learner/apply_critique",
                                   "the learner's service that applies per-step labels")
         self.learner_timeout = declare(self, "learner_timeout", 5.0, "s to wait for the learner's "
-                                       "service and its answer", above=0.0)
+                                       "service and its answer", above=0.0,
+                                       apply=self._apply_learner_timeout)
         declare(self, "critique_log", "~/.ros/lfd/critiques.jsonl",
                 "every accepted critique is appended here (JSON Lines)")
         episode_dir = declare(self, "episode_dir", "~/.ros/lfd/episodes", "the complete episodes "
@@ -174,6 +175,12 @@ class CriticNode(Node):
         self.create_timer(1.0, self._archive_completed, clock=Clock(clock_type=ClockType.STEADY_TIME))
         self.learner = LearnerClient(self, learner_service)
         self.get_logger().info(f"critiques go to {learner_service} and are logged to {self.log.path}")
+
+    def _apply_decision_wait(self, seconds: float) -> None:
+        self.store.decision_wait = seconds
+
+    def _apply_learner_timeout(self, seconds: float) -> None:
+        self.learner_timeout = seconds
 
     def destroy_node(self) -> None:
         self.learner.close()

@@ -20,10 +20,11 @@ input_timeout (in an episode, once its first step was taken); inputs that old ar
 on. Messages that keep coming but make no step (stamps that never pair, a ball in a foreign
 frame) therefore stop the robot too. On the wall clock an input's age is counted from its
 arrival where its stamp is later (a sender's clock ahead of the node's). It sends a zero
-command on every step while it is disabled (service ~/enable), has no policy, or its inputs
-give no finite observation; and one when it stops driving with a command of its own in force
-(at the END of an episode it drove, or at the first tick after, whatever episode events came
-or did not). Commands stay within the Table 1 limits.
+command on every step while it is disabled (the parameter enabled, which the service ~/enable
+sets: one state), has no policy, or its inputs give no finite observation; and one when it
+stops driving with a command of its own in force (at the END of an episode it drove, or at the
+first tick after, whatever episode events came or did not). Commands stay within the Table 1
+limits.
 
 A person demonstrating (the learner's ~/demonstrate, attribute demonstrating) makes the node
 record instead of drive, in an episode of any phase or, not following episodes, at any time;
@@ -80,7 +81,8 @@ class ControllerNode(Node):
                                "episode phases this node drives in", type_=_STRINGS)
         record_phases = declare(self, "record_phases", record_phases,
                                 "episode phases this node records in", type_=_STRINGS)
-        self.enabled = declare(self, "enabled", True, "drive at start (service ~/enable)")
+        self.enabled = declare(self, "enabled", True, "drive (false: zero commands); the service "
+                               "~/enable sets it too", apply=self._apply_enabled)
         self.position_limit = declare(self, "position_limit", POSITION_LIMIT, "m: positions "
                                       "farther from the odometry origin are refused as broken",
                                       above=0.0)
@@ -286,13 +288,19 @@ class ControllerNode(Node):
         self.controller.interrupt()
         self.send(STOP, stamp_ns)
 
-    def _on_enable(self, request: SetBool.Request, response: SetBool.Response) -> SetBool.Response:
-        self.enabled = request.data
-        if not self.enabled:
+    def _apply_enabled(self, enabled: bool) -> None:
+        """The parameter enabled and the service ~/enable are one state: either sets it, and a
+        node disabled while it drives stops the robot."""
+        self.enabled = enabled
+        if not enabled:
             self.controller.interrupt()
             if self._driving():
                 self.send(STOP, self.get_clock().now().nanoseconds)
-        response.success = True
-        response.message = "enabled" if self.enabled else "disabled: sending zero commands"
+
+    def _on_enable(self, request: SetBool.Request, response: SetBool.Response) -> SetBool.Response:
+        result = self.set_parameters([Parameter("enabled", value=bool(request.data))])[0]
+        response.success = result.successful
+        response.message = (result.reason if not result.successful else
+                            "enabled" if request.data else "disabled: sending zero commands")
         return response
 

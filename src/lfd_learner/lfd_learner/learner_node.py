@@ -27,7 +27,8 @@ that a bag holds where each demonstration starts and ends (`offline memory` segm
 from __future__ import annotations
 
 from collections import deque
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
+from typing import Any
 
 import numpy as np
 from rclpy.clock import Clock, ClockType
@@ -47,7 +48,7 @@ from lfd_learner.memory import LOOKUPS, Memory
 from lfd_learner.memory_file import MemoryFileError, load_memory, save_memory
 from lfd_learner.messages import decision_msg, set_time, to_time
 from lfd_learner.nodes import COMMAND_QOS, DECISION_QOS, EVENT_QOS, STATUS_QOS, spin
-from lfd_learner.parameters import declare, path_parameter
+from lfd_learner.parameters import Applier, declare, path_parameter
 from lfd_learner.publishing import HeldPublisher
 from lfd_learner.serialized import command_from_data
 from lfd_msgs.msg import Decision, DemonstrationEvent, EpisodeEvent, MemoryStatus
@@ -75,8 +76,10 @@ class LearnerNode(ControllerNode):
         self.memory_file = path_parameter(self, "memory_file")
         declare(self, "lookup", "grouped", "the paper's two lookups (grouped) or one over all six "
                 "observations (joint)", choices=tuple(LOOKUPS))
-        declare(self, "kappa", 0.1, "Eq. 3: m += min(cap, kappa / D)", above=0.0)
-        declare(self, "cap", 1.0, "Eq. 3: the largest raise of m at one bad step", above=0.0)
+        declare(self, "kappa", 0.1, "Eq. 3: m += min(cap, kappa / D), from the next critique on",
+                above=0.0, apply=self._setting("kappa"))
+        declare(self, "cap", 1.0, "Eq. 3: the largest raise of m at one bad step, from the next "
+                "critique on", above=0.0, apply=self._setting("cap"))
         declare(self, "traces_kept", 500, "executions whose decision traces are kept for critique",
                 at_least=1)
         self.demonstration_grace = declare(self, "demonstration_grace", 1.0, "s of wall time to "
@@ -122,6 +125,12 @@ class LearnerNode(ControllerNode):
         self.create_service(ApplyCritique, "~/apply_critique", self._on_apply_critique)
         self.create_service(SetBool, "~/demonstrate", self._on_demonstrate)
         self._publish_status()
+
+    def _setting(self, name: str) -> Applier:
+        """Applies a parameter of the learner's settings (checked as declared)."""
+        def apply(value: Any) -> None:
+            self.learner.settings = replace(self.learner.settings, **{name: value})
+        return apply
 
     @property
     def memory(self) -> Memory:

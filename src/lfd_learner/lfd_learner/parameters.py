@@ -10,18 +10,27 @@ empty list). Where a float is declared an integer is taken too, as a person writ
 (InvalidParameterTypeException). So each parameter is first declared with dynamic typing, to
 read what the command line and parameter files give, checked, and declared again with its type
 and descriptor holding the checked value. Floats must be finite.
+
+Once the node runs, each parameter is treated as ros2_control's nodes treat theirs: declared
+with apply, it is applied at run time, and a value set (`ros2 param set`, a set_parameters
+call) is checked as at start, then given to apply, which takes it or says why not; either
+refusal is the set's answer, with its reason, and the old value stays. Declared without apply,
+it is read-only: its descriptor says so (`ros2 param describe`) and rclpy refuses a set with
+"Trying to set a read-only parameter". use_sim_time stays rclpy's own.
+
+    declare(node, "kappa", 0.1, "Eq. 3: ...", above=0.0, apply=node.apply_kappa)
 """
 
 from __future__ import annotations
 
 import math
 import sys
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import fields
 from pathlib import Path
 from typing import Any
 
-from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor
+from rcl_interfaces.msg import FloatingPointRange, IntegerRange, ParameterDescriptor, SetParametersResult
 from rclpy.node import Node
 from rclpy.parameter import Parameter
 
@@ -33,6 +42,13 @@ _INT64 = (-(2**63), 2**63 - 1)
 _LIMIT_UNITS = {"v_max": "m/s", "omega_max": "rad/s", "v_dot_max": "m/s^2", "omega_dot_max": "rad/s^2"}
 
 
+Applier = Callable[[Any], "str | None"]
+"""Applies a parameter's new value (checked against its declaration), or returns why it cannot."""
+
+_RunTime = dict[str, tuple[Callable[[Any], Any], Applier]]  # name: (the check of declare, apply)
+_RUN_TIME = "_lfd_run_time_parameters"  # the node's attribute that holds its _RunTime
+
+
 class ParameterError(LfdLearnerError, ValueError):
     """A parameter's value is of the wrong type or out of its range; says which and why."""
 
@@ -40,19 +56,25 @@ class ParameterError(LfdLearnerError, ValueError):
 def declare(node: Node, name: str, default: Any, description: str, *,
             type_: Parameter.Type | None = None, at_least: float | None = None,
             above: float | None = None, at_most: float | None = None,
-            choices: Sequence[str] = ()) -> Any:
+            choices: Sequence[str] = (), apply: Applier | None = None) -> Any:
     """Declare the parameter on node and return its checked value (an int given for a float
-    parameter as a float, an array as a list).
+    parameter as a float, an array as a list): applied at run time by apply, or read-only
+    without it (module docstring).
 
     Raises:
         ParameterError: the value given is of another type, out of range or not a choice.
     """
     type_ = type_ or Parameter.Type.from_parameter_value(default)
     given = node.declare_parameter(name, default, ParameterDescriptor(dynamic_typing=True)).value
-    value = _checked(name, type_, given, at_least, above, at_most, choices)
+
+    def check(value: Any) -> Any:
+        return _checked(name, type_, value, at_least, above, at_most, choices)
+
+    value = check(given)
     descriptor = ParameterDescriptor(name=name, type=type_.value, description=description,
                                      additional_constraints=_constraints(at_least, above, at_most,
-                                                                         choices))
+                                                                         choices),
+                                     read_only=apply is None)
     low = above if above is not None else at_least
     if type_ is Parameter.Type.DOUBLE and (low is not None or at_most is not None):
         descriptor.floating_point_range = [FloatingPointRange(
@@ -64,7 +86,36 @@ def declare(node: Node, name: str, default: Any, description: str, *,
             to_value=_INT64[1] if at_most is None else math.floor(at_most), step=1)]
     node.undeclare_parameter(name)
     node.declare_parameter(name, value, descriptor, ignore_override=True)
+    if apply is not None:
+        _run_time(node)[name] = (check, apply)
     return value
+
+
+def _run_time(node: Node) -> _RunTime:
+    """The node's run-time parameters; the first one adds the callback that checks and applies
+    every set of them."""
+    parameters: _RunTime | None = getattr(node, _RUN_TIME, None)
+    if parameters is None:
+        parameters = {}
+        setattr(node, _RUN_TIME, parameters)
+
+        def on_set(changes: list[Parameter]) -> SetParametersResult:
+            changes = [change for change in changes if change.name in parameters]
+            try:  # all checked before any is applied
+                values = [parameters[change.name][0](change.value) for change in changes]
+            except ParameterError as error:
+                return SetParametersResult(successful=False, reason=str(error))
+            applied: list[str] = []
+            for change, value in zip(changes, values, strict=True):
+                if reason := parameters[change.name][1](value):
+                    for name in applied:  # an atomic set of several: back to the old values
+                        parameters[name][1](node.get_parameter(name).value)
+                    return SetParametersResult(successful=False, reason=f"parameter {change.name}: {reason}")
+                applied.append(change.name)
+            return SetParametersResult(successful=True)
+
+        node.add_on_set_parameters_callback(on_set)
+    return parameters
 
 
 def path_parameter(node: Node, name: str) -> Path:

@@ -121,8 +121,9 @@ class SimulatorNode(Node):
         self.lockstep = self.clock_mode == "lockstep"
         self.lockstep_timeout = declare(self, "lockstep_timeout", 1.0, "s of wall time to wait "
                                         "for a step's command in lockstep", above=0.0)
-        self.cmd_timeout_ns = round(declare(self, "cmd_timeout", 0.5, "s: a command older than "
-                                            "this is dropped in real time", above=0.0) * 1e9)
+        self._apply_cmd_timeout(declare(self, "cmd_timeout", 0.5, "s: a command older than this "
+                                        "is dropped in real time", above=0.0,
+                                        apply=self._apply_cmd_timeout))
         self.reset_gap_ns = round(declare(self, "reset_gap", 1.0, "s of sim time between one "
                                           "episode's end and the next one's start", above=0.0) * 1e9)
         odom_frame = declare(self, "odom_frame", "odom", "frame of odometry and ball poses")
@@ -158,6 +159,9 @@ class SimulatorNode(Node):
             self._watchdog.cancel()
         else:
             self.create_timer(self.config.dt, self._on_tick)
+
+    def _apply_cmd_timeout(self, seconds: float) -> None:
+        self.cmd_timeout_ns = round(seconds * 1e9)
 
     def now_ns(self) -> int:
         return self._time_ns if self.lockstep else self.get_clock().now().nanoseconds

@@ -8,11 +8,12 @@ as a person with a teleop, can demonstrate instead of it.
 
 from __future__ import annotations
 
+from dataclasses import replace
 from typing import Any
 
 from lfd_learner.controller_node import ControllerNode
 from lfd_learner.nodes import spin
-from lfd_learner.parameters import declare
+from lfd_learner.parameters import Applier, declare
 
 from lfd_sim.teacher import TeacherPolicy, TeacherRules
 
@@ -28,10 +29,17 @@ class TeacherNode(ControllerNode):
     def __init__(self) -> None:
         super().__init__("teacher", drive_phases=["train", "teacher"], record_phases=[])
         defaults = TeacherRules()
-        parameters = {name: declare(self, name, getattr(defaults, name), description, **bound)
+        parameters = {name: declare(self, name, getattr(defaults, name), description, **bound,
+                                    apply=self._rule(name))
                       for name, (description, bound) in _RULES.items()}
-        rules = TeacherRules.from_parameters(parameters)
-        self.controller.policy = TeacherPolicy(rules, self.limits, self.dt)
+        self.policy = TeacherPolicy(TeacherRules.from_parameters(parameters), self.limits, self.dt)
+        self.controller.policy = self.policy
+
+    def _rule(self, name: str) -> Applier:
+        """Applies a gain or threshold of the rules, from the next step on."""
+        def apply(value: float) -> None:
+            self.policy.rules = replace(self.policy.rules, **{name: value})
+        return apply
 
 
 def main(args: list[str] | None = None) -> None:
