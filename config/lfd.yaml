@@ -2,6 +2,9 @@
 #   <node>/simulator --ros-args --params-file config/lfd.yaml
 # `/**` holds what all nodes share; each node's own section follows. The headless experiment
 # reads this same file (lfd_learner/parameter_file.py), so both runs use the same numbers.
+# Once a node runs, `ros2 param set` changes only enabled, kappa, cap, the teacher's rules,
+# cmd_timeout, learner_timeout and decision_wait (checked, and applied from the next step,
+# critique or command); every other parameter is read-only (lfd_learner/parameters.py).
 /**:
   ros__parameters:
     # Control rate (Hz): one control step every 1/control_rate s. The paper does not give it.
