@@ -2,6 +2,9 @@
 #   <node>/simulator --ros-args --params-file config/lfd.yaml
 # `/**` holds what all nodes share; each node's own section follows. The headless experiment
 # reads this same file (lfd_learner/parameter_file.py), so both runs use the same numbers.
+# Once a node runs, `ros2 param set` changes only enabled, kappa, cap, the teacher's rules,
+# cmd_timeout, learner_timeout and decision_wait (checked, and applied from the next step,
+# critique or command); every other parameter is read-only (lfd_learner/parameters.py).
 /**:
   ros__parameters:
     # Control rate (Hz): one control step every 1/control_rate s. The paper does not give it.
@@ -43,7 +46,7 @@ simulator:
     # 2-3 s, so 6 s leaves any interception that is at all timely room to happen.
     time_limit: 6.0
     # The stored initial-condition sets (section 5.4), generated once from a seed.
-    initial_conditions: config/initial_conditions.csv
+    initial_conditions: initial_conditions.csv  # relative to this file, as every path in it
     # realtime: step on the wall clock at control_rate. lockstep: publish /clock (sim time)
     # and step as soon as the command for the current step has arrived (or lockstep_timeout).
     clock_mode: realtime
@@ -119,9 +122,13 @@ critic:
     # Episodes the critic keeps for critique, the most recent ones (the learner keeps the
     # decision traces of its last 500 drives, traces_kept, so older ones could not be applied).
     max_episodes: 500
-    # Phases the learner drives: an episode of these is complete (can be critiqued) only with
-    # the learner's decision for every step.
+    # Phases the learner drives: an episode of these is complete (can be critiqued) with the
+    # learner's decision for every step, or decision_wait s after its END and its last
+    # decision: steps the learner did not take (stale inputs on a loaded machine) or whose
+    # decisions were lost never come. Such an episode is critiqued on the steps that have a
+    # decision, and the answer names the gaps. 2 s is far beyond a lockstep run's delivery.
     decision_phases: [critique, test]
+    decision_wait: 2.0
     # Depth of the odom, ball and lfd/decision subscriptions (reliable): a backlog of this many
     # messages per topic is held while the critic is busy. Fast DDS keeps at most 5000 samples
     # per reader by default, so a deeper queue buys nothing.
@@ -158,7 +165,7 @@ page:
     # requests cannot pile up calls on the critic or learner.
     max_calls: 8
     # The file whose simulator section gives the world drawn (bounds, interception distance).
-    world_parameters: config/lfd.yaml
+    world_parameters: lfd.yaml
 
 # The scene for Foxglove or RViz (lfd_critic/scene_node.py, config/foxglove_layout.json).
 scene:
@@ -168,7 +175,7 @@ scene:
     # Hz of steady time: a view needs no more, and a lockstep run is not slowed by it.
     publish_rate: 10.0
     critic: /critic
-    world_parameters: config/lfd.yaml
+    world_parameters: lfd.yaml
 
 # The automated critic's thresholds (lfd_critic/auto_critic.py explains each rule). No node has
 # this name: `teach auto` and the headless experiment read the section from this file.

@@ -43,17 +43,17 @@ import contextlib
 import threading
 import time
 from datetime import UTC, datetime
-from pathlib import Path
 
 from geometry_msgs.msg import PoseStamped
 from lfd_learner.learner import NOT_ENDED
 from lfd_learner.messages import to_time
 from lfd_learner.nodes import EVENT_QOS, spin
 from lfd_learner.operators import Advice
-from lfd_learner.parameters import declare
+from lfd_learner.parameters import declare, path_parameter
 from lfd_learner.serialized import ball_from_data, decision_from_data, odometry_from_data
 from lfd_sim.messages import episode_event_msg, episode_info_from_msg
 from nav_msgs.msg import Odometry
+from rclpy.clock import Clock, ClockType
 from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.node import Node
 from rclpy.qos import QoSProfile, ReliabilityPolicy
@@ -67,7 +67,7 @@ from lfd_critic.messages import (
     operator_fields,
     range_from_msg,
 )
-from lfd_critic.ranges import RangeError, critiqued_steps
+from lfd_critic.ranges import RangeError, critiqued_steps, undecided_in_ranges
 from lfd_msgs.msg import Critique as CritiqueMsg
 from lfd_msgs.msg import Decision, EpisodeEvent
 from lfd_msgs.srv import ApplyCritique, Critique, GetEpisode, ListEpisodes
@@ -136,19 +136,23 @@ class CriticNode(Node):
                          "drives: their episodes are complete with all its decisions")
         depth = declare(self, "queue_depth", 5000, "depth of the odom, ball and lfd/decision "
                         "subscriptions", at_least=1)
+        decision_wait = declare(self, "decision_wait", 2.0, "s after an episode's END and its last "
+                                "decision that missing decisions are no longer waited for",
+                                at_least=0.0, apply=self._apply_decision_wait)
         learner_service = declare(self, "learner_service", "/learner/apply_critique",
                                   "the learner's service that applies per-step labels")
         self.learner_timeout = declare(self, "learner_timeout", 5.0, "s to wait for the learner's "
-                                       "service and its answer", above=0.0)
-        log_path = Path(declare(self, "critique_log", "~/.ros/lfd/critiques.jsonl",
-                                "every accepted critique is appended here (JSON Lines)"))
+                                       "service and its answer", above=0.0,
+                                       apply=self._apply_learner_timeout)
+        declare(self, "critique_log", "~/.ros/lfd/critiques.jsonl",
+                "every accepted critique is appended here (JSON Lines)")
         episode_dir = declare(self, "episode_dir", "~/.ros/lfd/episodes", "the complete episodes "
                               "are kept here, for a restarted critic (empty: not kept)")
 
-        self.store = EpisodeStore(max_episodes, phases)
+        self.store = EpisodeStore(max_episodes, phases, decision_wait)
         self.archive = None
         if episode_dir:
-            self.archive = EpisodeArchive(Path(episode_dir).expanduser(), max_episodes)
+            self.archive = EpisodeArchive(path_parameter(self, "episode_dir"), max_episodes)
             episodes, problems = self.archive.load()
             for episode in episodes:
                 self.store.restore(episode.record, episode.frame_id, episode.memory_revisions,
@@ -156,7 +160,7 @@ class CriticNode(Node):
             for problem in problems:
                 self.get_logger().warning(f"not restored: {problem}")
             self.get_logger().info(f"restored {len(episodes)} episodes from {self.archive.directory}")
-        self.log = CritiqueLog(log_path.expanduser())
+        self.log = CritiqueLog(path_parameter(self, "critique_log"))
         inputs = QoSProfile(depth=depth, reliability=ReliabilityPolicy.RELIABLE)
         self.create_subscription(EpisodeEvent, "lfd/episode", self._on_episode, EVENT_QOS)
         # Raw: the per-step messages are read from their bytes (lfd_learner.messages), several
@@ -168,8 +172,17 @@ class CriticNode(Node):
         self.create_service(ListEpisodes, "~/list_episodes", self._on_list_episodes)
         self.create_service(GetEpisode, "~/get_episode", self._on_get_episode)
         self.create_service(Critique, "~/critique", self._on_critique)
+        # An episode that waits for decisions that never come is complete once decision_wait
+        # has passed, whether or not a message comes then (steady: sim time may stand still).
+        self.create_timer(1.0, self._archive_completed, clock=Clock(clock_type=ClockType.STEADY_TIME))
         self.learner = LearnerClient(self, learner_service)
         self.get_logger().info(f"critiques go to {learner_service} and are logged to {self.log.path}")
+
+    def _apply_decision_wait(self, seconds: float) -> None:
+        self.store.decision_wait = seconds
+
+    def _apply_learner_timeout(self, seconds: float) -> None:
+        self.learner_timeout = seconds
 
     def destroy_node(self) -> None:
         self.learner.close()
@@ -231,13 +244,17 @@ class CriticNode(Node):
         fill_get_episode(response, store.info(episode_id), record, store.memory_revisions(episode_id),
                          store.labels(episode_id), store.frame_id(episode_id))
         response.success, response.message = True, f"episode {episode_id}"
+        gaps = record.steps - len(record.decisions)
+        if record.decisions and gaps:
+            response.message += f": {gaps} of its {record.steps} steps have no decision of the learner"
         return response
 
     def _on_critique(self, request: Critique.Request, response: Critique.Response) -> Critique.Response:
         episode_id = request.episode_id
         try:
             ranges = [range_from_msg(r) for r in request.ranges]
-            steps, labels, advice = critiqued_steps(self.store.record(episode_id), ranges)
+            record = self.store.record(episode_id)
+            steps, labels, advice = critiqued_steps(record, ranges)
             answer = self.learner.call(ApplyCritique.Request(episode_id=episode_id, steps=steps, g=labels,
                                                              **operator_fields(advice)),
                                        self.learner_timeout)
@@ -260,6 +277,10 @@ class CriticNode(Node):
                             f"good; {response.datapoints_updated} scaling factors raised"
                             + (f", {advised} datapoints advised" if advised else "")
                             + f"; memory revision {answer.memory_revision}")
+        if gaps := undecided_in_ranges(record, ranges):
+            shown = ", ".join(f"{t:g}" for t in gaps[:5]) + (", ..." if len(gaps) > 5 else "")
+            response.message += (f"; {len(gaps)} steps in the ranges have no decision of the learner "
+                                 f"(at {shown} s): not labelled")
         entry = CritiqueEntry(datetime.now(UTC).isoformat(timespec="microseconds"), episode_id,
                               request.source, tuple(ranges), tuple(steps), tuple(labels),
                               answer.memory_revision, response.datapoints_updated)

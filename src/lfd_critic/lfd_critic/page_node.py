@@ -43,8 +43,8 @@ from aiohttp import WSMsgType, web
 from ament_index_python.packages import get_package_share_directory
 from lfd_learner.nodes import EVENT_QOS, STARTUP_ERRORS, STATUS_QOS, exit_with_error
 from lfd_learner.operators import OPERATORS
-from lfd_learner.parameter_file import node_parameters
-from lfd_learner.parameters import declare
+from lfd_learner.parameter_file import installed_config, node_parameters
+from lfd_learner.parameters import declare, path_parameter
 from lfd_sim.messages import episode_info_from_msg
 from lfd_sim.world import WorldConfig
 from rclpy.client import Client
@@ -92,8 +92,9 @@ class PageNode(Node):
         self.call_timeout = declare(self, "call_timeout", 15.0, "s to wait for a service's answer",
                                     above=0.0)
         self.max_calls = declare(self, "max_calls", 8, "service calls under way at once", at_least=1)
-        world_file = Path(declare(self, "world_parameters", "config/lfd.yaml",
-                                  "the parameter file the world (bounds, limits) is read from"))
+        declare(self, "world_parameters", str(installed_config("lfd.yaml")),
+                "the parameter file the world (bounds, limits) is read from")
+        world_file = path_parameter(self, "world_parameters")
         self.world = WorldConfig.from_parameters(node_parameters(world_file, "simulator"))
 
         self.list_episodes = self.create_client(ListEpisodes, f"{critic}/list_episodes")
@@ -103,7 +104,7 @@ class PageNode(Node):
         self.demonstrate = self.create_client(SetBool, f"{learner}/demonstrate")
         self.memory: dict[str, Any] | None = None
         self.demonstration: dict[str, Any] | None = None
-        self.changed: Callable[[], None] = lambda: None  # set by the server: push the state
+        self.changed: Callable[[], object] = lambda: None  # set by the server: push the state
         self.create_subscription(MemoryStatus, "lfd/memory", self._on_memory, STATUS_QOS)
         self.create_subscription(DemonstrationEvent, "lfd/demonstration", self._on_demonstration,
                                  EVENT_QOS)
@@ -135,9 +136,16 @@ class PageServer:
         node.changed = lambda: self.loop.call_soon_threadsafe(self._push)
         self.app = web.Application(client_max_size=MAX_BODY, middlewares=[self._errors])
         web_root = Path(get_package_share_directory("lfd_critic")) / "web"
+
+        async def index(request: web.Request) -> web.StreamResponse:
+            return web.FileResponse(web_root / "index.html")
+
+        async def no_icon(request: web.Request) -> web.StreamResponse:
+            return web.Response(status=204)
+
         self.app.add_routes([
-            web.get("/", lambda request: web.FileResponse(web_root / "index.html")),
-            web.get("/favicon.ico", lambda request: web.Response(status=204)),
+            web.get("/", index),
+            web.get("/favicon.ico", no_icon),
             web.get("/api/episodes", self._episodes),
             web.get("/api/episodes/{episode_id}", self._episode),
             web.post("/api/critique", self._critique),
@@ -166,8 +174,10 @@ class PageServer:
             answered = self.loop.create_future()
 
             def done(future: Any) -> None:
-                self.loop.call_soon_threadsafe(
-                    lambda: answered.done() or answered.set_result(future.result()))
+                def answer() -> None:
+                    if not answered.done():
+                        answered.set_result(future.result())
+                self.loop.call_soon_threadsafe(answer)
 
             future = client.call_async(request)
             future.add_done_callback(done)

@@ -14,23 +14,24 @@ outside episodes (a real base). A critique published on lfd/critique is drawn fr
 from __future__ import annotations
 
 from collections import deque
-from pathlib import Path
 
 import numpy as np
 from geometry_msgs.msg import Point, PoseStamped
 from lfd_learner.messages import to_time
 from lfd_learner.nodes import EVENT_QOS, SCENE_QOS, VIEW_QOS, spin
-from lfd_learner.parameter_file import node_parameters
-from lfd_learner.parameters import declare
+from lfd_learner.parameter_file import installed_config, node_parameters
+from lfd_learner.parameters import declare, path_parameter
 from lfd_learner.serialized import ball_from_data, odometry_from_data
 from lfd_sim.world import WorldConfig
 from nav_msgs.msg import Odometry
 from rclpy.clock import Clock, ClockType
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
+from rclpy.task import Future
 from std_msgs.msg import ColorRGBA
 from visualization_msgs.msg import Marker, MarkerArray
 
+from lfd_critic.episode import EpisodeRecord
 from lfd_critic.messages import record_from_response
 from lfd_critic.scene import Shape, scene
 from lfd_msgs.msg import Critique, EpisodeEvent
@@ -59,8 +60,9 @@ def marker(shape: Shape, marker_id: int, frame_id: str, stamp_ns: int) -> Marker
 class SceneNode(Node):
     def __init__(self) -> None:
         super().__init__("scene")
-        world_file = Path(declare(self, "world_parameters", "config/lfd.yaml",
-                                  "the parameter file the world (bounds) is read from"))
+        declare(self, "world_parameters", str(installed_config("lfd.yaml")),
+                "the parameter file the world (bounds) is read from")
+        world_file = path_parameter(self, "world_parameters")
         world = WorldConfig.from_parameters(node_parameters(world_file, "simulator"))
         self.bounds, self.success_distance = world.bounds, world.success_distance
         trail_length = declare(self, "trail_length", 500, "poses in each trail", at_least=1)
@@ -71,7 +73,7 @@ class SceneNode(Node):
         self.ball: deque[tuple[float, float]] = deque(maxlen=trail_length)
         self.frame_id = "odom"
         self.stamp_ns = 0
-        self.critiqued = None
+        self.critiqued: tuple[EpisodeRecord, np.ndarray] | None = None
         self.changed = True
         self.publisher = self.create_publisher(MarkerArray, "lfd/scene", SCENE_QOS)
         self.get_episode = self.create_client(GetEpisode, f"{critic}/get_episode")
@@ -106,7 +108,7 @@ class SceneNode(Node):
         future = self.get_episode.call_async(GetEpisode.Request(episode_id=msg.episode_id))
         future.add_done_callback(self._on_episode_answer)
 
-    def _on_episode_answer(self, future: object) -> None:
+    def _on_episode_answer(self, future: Future) -> None:
         response = future.result()
         if not response.success:
             self.get_logger().warning(f"the critiqued episode is not drawn: {response.message}")

@@ -35,13 +35,15 @@ import signal
 import sys
 import tempfile
 import time
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from pathlib import Path
+from typing import Any
 
+from ament_index_python.packages import get_package_share_directory
 from lfd_critic.auto_critic import AutoCriticConfig
 from lfd_learner.atomic_file import write_atomically
 from lfd_learner.messages import to_ns
-from lfd_learner.parameter_file import node_parameters
+from lfd_learner.parameter_file import installed_config, node_parameters
 from lfd_sim.oracle import OracleConfig
 from tqdm import tqdm
 
@@ -139,8 +141,9 @@ def run_study(args: argparse.Namespace, chosen: list[Configuration], pool: Pool,
     """Every configuration on every seed (and the oracle on every seed's sets) over the pool:
     the results by configuration and seed, the oracle's success by set and seed, the failures
     (run key: reason), and the runs' own wall and CPU times added up."""
-    calls = {f"{c.key}/seed-{seed}": (run_task, (spec(args, c, seed), directory / c.key / f"seed-{seed}"))
-             for c in chosen for seed in args.seeds}
+    calls: dict[str, tuple[Callable[..., Any], tuple[Any, ...]]] = {
+        f"{c.key}/seed-{seed}": (run_task, (spec(args, c, seed), directory / c.key / f"seed-{seed}"))
+        for c in chosen for seed in args.seeds}
     if oracle:
         calls |= {f"oracle/seed-{seed}": (oracle_task, (spec(args, chosen[0], seed),
                                                         directory / "oracle" / f"seed-{seed}"))
@@ -150,7 +153,7 @@ def run_study(args: argparse.Namespace, chosen: list[Configuration], pool: Pool,
     failures: dict[str, str] = {}
     runs_time = runs_cpu = 0.0
     bar = progress_bar(len(calls), "run")
-    outcomes = pool.run(calls)
+    outcomes = pool.run(calls)  # a generator: closed at the end
     try:
         for key, outcome, seconds, cpu in outcomes:
             bar.update()
@@ -301,15 +304,17 @@ def main(argv: Sequence[str] | None = None) -> int:
     signal.signal(signal.SIGINT, signal.default_int_handler)
     signal.signal(signal.SIGTERM, signal.default_int_handler)
     argv = list(sys.argv[1:] if argv is None else argv)
+    # The defaults are the installed files (the same from any working directory).
+    experiment_config = Path(get_package_share_directory("lfd_experiment")) / "config"
     common = argparse.ArgumentParser(add_help=False)
     common.add_argument("--runs", type=Path, default=Path("runs"), help="where runs are kept")
-    common.add_argument("--parameters", type=Path, default=Path("config/lfd.yaml"))
-    common.add_argument("--initial-conditions", type=Path, default=Path("config/initial_conditions.csv"))
+    common.add_argument("--parameters", type=Path, default=installed_config("lfd.yaml"))
+    common.add_argument("--initial-conditions", type=Path, default=installed_config("initial_conditions.csv"))
     common.add_argument("--conditions", type=_count, default=0,
                         help="use only the first N conditions of each set (a short run)")
     common.add_argument("--name", help="run name (default: date, time and mode)")
-    common.add_argument("--methods-file", type=Path, default=Path("config/methods.yaml"))
-    common.add_argument("--teachers-file", type=Path, default=Path("config/teachers.yaml"))
+    common.add_argument("--methods-file", type=Path, default=experiment_config / "methods.yaml")
+    common.add_argument("--teachers-file", type=Path, default=experiment_config / "teachers.yaml")
     one = argparse.ArgumentParser(add_help=False)
     one.add_argument("--method", default="paper", help="the method (config/methods.yaml)")
     one.add_argument("--teacher", default="default", help="the teacher profile (config/teachers.yaml)")

@@ -92,9 +92,9 @@ class RosGraph:
                 self._check_processes()
                 raise GraphError(f"{client.srv_name} did not come up in {TIMEOUT} s")
         expected = dict(ENDPOINTS)
-        expected["/lfd/memory"] = (("learner",), ("experiment",))
+        expected["/lfd/memory"] = (frozenset({"learner"}), frozenset({"experiment"}))
         if record:  # the recorder subscribes to each topic once it has a publisher
-            expected = {topic: (publishers, {*subscribers, "recorder"})
+            expected = {topic: (publishers, subscribers | {"recorder"})
                         for topic, (publishers, subscribers) in expected.items()}
         try:
             wait_for_endpoints(self.node, expected, TIMEOUT)
@@ -144,7 +144,7 @@ class RosGraph:
         self._wait(lambda: episode_id in self._ended, f"the end of episode {episode_id}")
         if self._synthesising and phase == "critique":
             self._synthesising = False
-            self._wait(lambda: self._memory.datapoints > datapoints,
+            self._wait(lambda: self._memory is not None and self._memory.datapoints > datapoints,
                        f"the learner to add the operator datapoints of episode {episode_id}")
         if phase in self._record_phases:
             self._wait(lambda: self._memory is not None and self._memory.last_trajectory == episode_id,

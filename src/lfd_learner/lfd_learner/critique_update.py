@@ -134,7 +134,7 @@ def critique_update(memory: Memory, steps: Sequence[CritiquedStep], kappa: float
         z = memory.normalized(step.observation)
         advised = -1 if step.advice is None else group_of_kind(step.advice.operator.kind, groups)
         for g, (group, used) in enumerate(zip(groups, step.per_group(len(groups)), strict=True)):
-            if g == advised:
+            if step.advice is not None and g == advised:
                 advice[list(used), step.advice.operator.kind] = step.advice.signed
                 continue
             if step.advice is not None:

@@ -30,11 +30,12 @@ that a bag holds where each demonstration starts and ends (`offline memory` segm
 from __future__ import annotations
 
 from collections import deque
-from dataclasses import dataclass
-from pathlib import Path
+from dataclasses import dataclass, replace
+from typing import Any
 
 import numpy as np
 from rclpy.clock import Clock, ClockType
+from rclpy.timer import Timer
 from std_srvs.srv import SetBool
 
 from lfd_learner.atomic_file import remove_orphans
@@ -51,7 +52,7 @@ from lfd_learner.memory_file import MemoryFileError, load_memory, save_memory
 from lfd_learner.messages import decision_msg, set_time, to_time
 from lfd_learner.nodes import COMMAND_QOS, DECISION_QOS, EVENT_QOS, STATUS_QOS, spin
 from lfd_learner.operators import OperatorError, advice_of
-from lfd_learner.parameters import declare
+from lfd_learner.parameters import Applier, declare, path_parameter
 from lfd_learner.policy import ACTIONS, MODELS
 from lfd_learner.publishing import HeldPublisher
 from lfd_learner.serialized import command_from_data
@@ -75,13 +76,15 @@ class LearnerNode(ControllerNode):
 
     def __init__(self) -> None:
         super().__init__("learner", drive_phases=["critique", "test"], record_phases=["train"])
-        memory_file = declare(self, "memory_file", "~/.ros/lfd/memory.npz",
-                              "where M is loaded from at start and saved after every change")
-        self.memory_file = Path(memory_file).expanduser()
+        declare(self, "memory_file", "~/.ros/lfd/memory.npz",
+                "where M is loaded from at start and saved after every change")
+        self.memory_file = path_parameter(self, "memory_file")
         declare(self, "lookup", "grouped", "the paper's two lookups (grouped) or one over all six "
                 "observations (joint)", choices=tuple(LOOKUPS))
-        declare(self, "kappa", 0.1, "Eq. 3: m += min(cap, kappa / D)", above=0.0)
-        declare(self, "cap", 1.0, "Eq. 3: the largest raise of m at one bad step", above=0.0)
+        declare(self, "kappa", 0.1, "Eq. 3: m += min(cap, kappa / D), from the next critique on",
+                above=0.0, apply=self._setting("kappa"))
+        declare(self, "cap", 1.0, "Eq. 3: the largest raise of m at one bad step, from the next "
+                "critique on", above=0.0, apply=self._setting("cap"))
         declare(self, "traces_kept", 500, "executions whose decision traces are kept for critique",
                 at_least=1)
         self.demonstration_grace = declare(self, "demonstration_grace", 1.0, "s of wall time to "
@@ -125,9 +128,9 @@ class LearnerNode(ControllerNode):
         self._recording: tuple[Episode, DemonstrationRecorder] | None = None
         # Commands that arrive before the START event of their demonstration.
         self._early_commands: deque[tuple[int, Command]] = deque(maxlen=64)
-        self._grace_timer = None
+        self._grace_timer: Timer | None = None
         self._marked: MarkedDemonstration | None = None
-        self._marked_timer = None
+        self._marked_timer: Timer | None = None
 
         self.decision_publisher = HeldPublisher(self, Decision, "lfd/decision", DECISION_QOS)
         self._decision = Decision()  # refilled at every step (messages.decision_msg)
@@ -143,6 +146,12 @@ class LearnerNode(ControllerNode):
         self.create_service(Approve, "~/approve", self._on_approve)
         self.create_service(SetBool, "~/demonstrate", self._on_demonstrate)
         self._publish_status()
+
+    def _setting(self, name: str) -> Applier:
+        """Applies a parameter of the learner's settings (checked as declared)."""
+        def apply(value: Any) -> None:
+            self.learner.settings = replace(self.learner.settings, **{name: value})
+        return apply
 
     @property
     def memory(self) -> Memory:
@@ -177,6 +186,7 @@ class LearnerNode(ControllerNode):
             self._recording = (episode, recorder)
 
     def on_episode_end(self, episode: Episode) -> None:
+        assert episode.end_ns is not None  # at its END
         marked = self._marked
         if marked is not None and marked.start_ns is not None and marked.end_ns is None:
             self._stop_marked(episode.end_ns, f"episode {episode.episode_id} ended")
@@ -209,11 +219,13 @@ class LearnerNode(ControllerNode):
 
     def on_observation(self, stamp_ns: int, observation: np.ndarray, episode: Episode | None) -> None:
         if self.demonstrating:
+            assert self._marked is not None  # a demonstration marked with ~/demonstrate
             self._marked.recorder.add_observation(stamp_ns, observation)
             return
-        if self._recording is not None and self._recording[0] is episode:
-            self._recording[1].add_observation(stamp_ns, observation)
-            if episode.end_ns is not None and self._demonstration_complete():
+        recording = self._recording
+        if recording is not None and recording[0] is episode:
+            recording[1].add_observation(stamp_ns, observation)
+            if recording[0].end_ns is not None and self._demonstration_complete():
                 self._finish_demonstration()
 
     def _on_teacher_command(self, data: bytes) -> None:
@@ -238,11 +250,13 @@ class LearnerNode(ControllerNode):
     def _recorded(self, episode: Episode, recorder: DemonstrationRecorder) -> tuple[int, int]:
         """Steps of the episode observed, and how many of them lack the teacher's command
         (counted only with stamped commands, which tell their step)."""
+        assert episode.end_ns is not None  # it ended
         missing = recorder.missing_commands(episode.end_ns) if self.stamped_cmd else 0
         return recorder.steps_before(episode.end_ns), missing
 
     def _demonstration_complete(self) -> bool:
         """Every step the episode took has its observation and command: it can be added."""
+        assert self._recording is not None
         episode, recorder = self._recording
         return self._recorded(episode, recorder) == (episode.steps, 0)
 
@@ -251,8 +265,6 @@ class LearnerNode(ControllerNode):
             self._grace_timer.cancel()
             self.destroy_timer(self._grace_timer)
             self._grace_timer = None
-        self._marked: MarkedDemonstration | None = None
-        self._marked_timer = None
         if self._recording is None:
             return
         episode, recorder = self._recording
@@ -312,6 +324,7 @@ class LearnerNode(ControllerNode):
         before end_ns that are still under way, for demonstration_grace s (or until the next
         start or episode), and then adds it."""
         marked = self._marked
+        assert marked is not None  # a demonstration is running
         if marked.end_ns is None:
             marked.end_ns, marked.reason = end_ns, reason
         if marked.start_ns is None:
@@ -332,6 +345,7 @@ class LearnerNode(ControllerNode):
         self.demonstrating = False
         if marked is None:
             return
+        assert marked.end_ns is not None  # stopped
         memory = self.learner.with_demonstration(marked.demonstration_id, marked.recorder, marked.end_ns)
         added = len(memory) - len(self.memory)
         if self._commit(memory):
@@ -343,6 +357,7 @@ class LearnerNode(ControllerNode):
     def _publish_mark(self, event: int, marked: MarkedDemonstration, datapoints: int = 0) -> None:
         msg = DemonstrationEvent(event=event, demonstration_id=marked.demonstration_id,
                                  datapoints=datapoints, reason=marked.reason)
+        assert marked.start_ns is not None  # its first step was taken
         set_time(msg.start_stamp, marked.start_ns)
         if marked.end_ns is not None:
             set_time(msg.end_stamp, marked.end_ns)

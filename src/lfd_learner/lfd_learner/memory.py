@@ -96,11 +96,12 @@ class Memory:
     step: np.ndarray  # (n,) index of the datapoint within its trajectory
     m: np.ndarray  # (n, groups) >= 1
     revision: int = 0  # critiques applied
-    commands: np.ndarray | None = None  # (n, 2) omega_cmd, v_cmd sent (default: replayed deltas)
-    origin: np.ndarray | None = None  # (n,) ORIGINS index (default: demonstration)
+    # Given as None, these three are filled in by __post_init__, so they are arrays once built.
+    commands: np.ndarray = None  # type: ignore[assignment]  # (n, 2) omega_cmd, v_cmd sent (default: replayed deltas)
+    origin: np.ndarray = None  # type: ignore[assignment]  # (n,) ORIGINS index (default: demonstration)
     # (n, ADVICE_KINDS) signed strength of each kind of operator on the datapoint (default 0):
     # its action counts as its own plus the operator's offset (policy.py, operators.py)
-    advice: np.ndarray | None = None
+    advice: np.ndarray = None  # type: ignore[assignment]
     _scale: np.ndarray = field(init=False, repr=False, compare=False)
 
     def __post_init__(self) -> None:
@@ -132,7 +133,7 @@ class Memory:
         if not all(np.isfinite(getattr(self, name)).all()
                    for name in ("observations", "actions", "commands", "advice")):
             raise ValueError("memory observations, actions, commands and advice must be finite")
-        if (self.origin >= len(ORIGINS)).any():
+        if np.any(self.origin >= len(ORIGINS)):
             raise ValueError(f"memory origin must be one of {', '.join(map(str, range(len(ORIGINS))))}")
         if not (np.isfinite(self.m).all() and (self.m >= 1.0).all()):
             raise ValueError("memory scaling factors m must be finite and >= 1")

@@ -115,7 +115,8 @@ class ScaledNearestNeighbour:
                 return indices[order], distances[order]
             candidates = min(4 * candidates, n)
 
-    def _nearest_of(self, candidates: list[int], z: list[float], m: Sequence[float]) -> tuple[int, float]:
+    def _nearest_of(self, candidates: list[int], z: list[float],
+                    m: np.ndarray | Sequence[float]) -> tuple[int, float]:
         """scaled_distances and its argmin with the tie rule, on scalars in the same order."""
         best_index, best = -1, math.inf
         for i in candidates:

@@ -22,14 +22,15 @@ refused with the reason.
 from __future__ import annotations
 
 from dataclasses import asdict, replace
-from pathlib import Path
+from typing import Any
 
 from geometry_msgs.msg import PoseStamped, Twist, TwistStamped
 from lfd_learner.command import STOP, Command
 from lfd_learner.geometry import quaternion_from_yaw
 from lfd_learner.messages import set_time, to_time
 from lfd_learner.nodes import COMMAND_QOS, EVENT_QOS, STATE_LOCKSTEP_QOS, STATE_REALTIME_QOS, spin
-from lfd_learner.parameters import declare, declare_shared
+from lfd_learner.parameter_file import installed_config
+from lfd_learner.parameters import declare, declare_shared, path_parameter
 from lfd_learner.publishing import HeldPublisher
 from lfd_learner.serialized import command_from_data
 from nav_msgs.msg import Odometry
@@ -39,6 +40,7 @@ from rosgraph_msgs.msg import Clock
 from lfd_msgs.msg import EpisodeEvent
 from lfd_msgs.srv import Reset
 from lfd_sim import initial_conditions
+from lfd_sim.dynamics import RobotState
 from lfd_sim.messages import episode_event_msg, initial_condition_from_msg, initial_condition_msg
 from lfd_sim.world import (
     EpisodeInfo,
@@ -52,7 +54,9 @@ from lfd_sim.world import (
 
 PHASES = ("train", "critique", "test", "teacher")
 _IDLE_CLOCK_PERIOD = 0.1  # s of wall time
-_WORLD_PARAMETERS = {  # beside declare_shared's; WorldConfig checks how they fit together
+RESTING = RobotState(0.0, 0.0, 0.0, 0.0, 0.0)  # the robot before the first episode: the odom origin
+# Beside declare_shared's; WorldConfig checks how they fit together.
+_WORLD_PARAMETERS: dict[str, tuple[float, str, dict[str, Any]]] = {
     "alpha": (0.99, "Eq. 7: the ball's velocity decays by this once per step",
               {"at_least": 0.0, "at_most": 1.0}),
     "ball_speed_max": (2.5, "m/s: initial ball speeds above this are refused", {"above": 0.0}),
@@ -83,15 +87,18 @@ class StateMessages:
 
     def fill(self, state: WorldState, stamp_ns: int) -> None:
         """Odometry (the twist in base_link) and ball of this state, stamped stamp_ns."""
-        set_time(self.odometry.header.stamp, stamp_ns)
-        pose = self.odometry.pose.pose
-        pose.position.x, pose.position.y = state.robot.x, state.robot.y
-        o = pose.orientation
-        o.x, o.y, o.z, o.w = quaternion_from_yaw(state.robot.theta)
-        twist = self.odometry.twist.twist
-        twist.linear.x, twist.angular.z = state.robot.v, state.robot.omega
+        self.fill_robot(state.robot, stamp_ns)
         set_time(self.ball.header.stamp, stamp_ns)
         self.ball.pose.position.x, self.ball.pose.position.y = state.ball.x, state.ball.y
+
+    def fill_robot(self, robot: RobotState, stamp_ns: int) -> None:
+        set_time(self.odometry.header.stamp, stamp_ns)
+        pose = self.odometry.pose.pose
+        pose.position.x, pose.position.y = robot.x, robot.y
+        o = pose.orientation
+        o.x, o.y, o.z, o.w = quaternion_from_yaw(robot.theta)
+        twist = self.odometry.twist.twist
+        twist.linear.x, twist.angular.z = robot.v, robot.omega
 
 
 class SimulatorNode(Node):
@@ -104,8 +111,9 @@ class SimulatorNode(Node):
             {**parameters, **asdict(limits), "control_rate": rate})
         self.dt_ns = round(self.config.dt * 1e9)
         self.world = World(self.config)
-        sets_file = Path(declare(self, "initial_conditions", "config/initial_conditions.csv",
-                                 "the stored initial-condition sets (CSV)"))
+        declare(self, "initial_conditions", str(installed_config("initial_conditions.csv")),
+                "the stored initial-condition sets (CSV)")
+        sets_file = path_parameter(self, "initial_conditions")
         self.sets = initial_conditions.load(sets_file)
         self.clock_mode = declare(self, "clock_mode", "realtime", "step on the wall clock "
                                   "(realtime) or at each command, publishing /clock (lockstep)",
@@ -113,8 +121,9 @@ class SimulatorNode(Node):
         self.lockstep = self.clock_mode == "lockstep"
         self.lockstep_timeout = declare(self, "lockstep_timeout", 1.0, "s of wall time to wait "
                                         "for a step's command in lockstep", above=0.0)
-        self.cmd_timeout_ns = round(declare(self, "cmd_timeout", 0.5, "s: a command older than "
-                                            "this is dropped in real time", above=0.0) * 1e9)
+        self._apply_cmd_timeout(declare(self, "cmd_timeout", 0.5, "s: a command older than this "
+                                        "is dropped in real time", above=0.0,
+                                        apply=self._apply_cmd_timeout))
         self.reset_gap_ns = round(declare(self, "reset_gap", 1.0, "s of sim time between one "
                                           "episode's end and the next one's start", above=0.0) * 1e9)
         odom_frame = declare(self, "odom_frame", "odom", "frame of odometry and ball poses")
@@ -150,6 +159,9 @@ class SimulatorNode(Node):
             self._watchdog.cancel()
         else:
             self.create_timer(self.config.dt, self._on_tick)
+
+    def _apply_cmd_timeout(self, seconds: float) -> None:
+        self.cmd_timeout_ns = round(seconds * 1e9)
 
     def now_ns(self) -> int:
         return self._time_ns if self.lockstep else self.get_clock().now().nanoseconds
@@ -187,8 +199,7 @@ class SimulatorNode(Node):
     def _on_tick(self) -> None:
         now = self.get_clock().now().nanoseconds
         if self.episode is None:
-            if self.world.state is not None:  # like a base at rest, keep publishing odometry
-                self._publish_state(self.world.state, now)
+            self._publish_rest(now)
             return
         if self._command_ns is None or now - self._command_ns > self.cmd_timeout_ns:
             self._command = STOP
@@ -257,6 +268,7 @@ class SimulatorNode(Node):
         return initial_condition_from_msg(request.initial_condition)
 
     def _end(self, outcome: Outcome) -> None:
+        assert self.episode is not None and self.world.state is not None  # an episode runs
         self.episode_publisher.publish(self._event(outcome))
         self.get_logger().info(f"episode {self.episode.episode_id} ({self.episode.phase}): "
                                f"{outcome.name.lower()} after {self.world.state.step} steps")
@@ -267,6 +279,7 @@ class SimulatorNode(Node):
     def _event(self, outcome: Outcome | None = None) -> EpisodeEvent:
         """The running episode's START event, or (given its outcome) its END event at the state
         last published."""
+        assert self.episode is not None and self.world.state is not None  # an episode runs
         if outcome is None:
             return episode_event_msg(self.episode)
         return episode_event_msg(replace(self.episode, end_ns=self._stamp_ns, outcome=outcome,
@@ -279,6 +292,19 @@ class SimulatorNode(Node):
         self._messages.fill(state, stamp_ns)
         self.odom_publisher.publish(self._messages.odometry)
         self.ball_publisher.publish(self._messages.ball)
+
+    def _publish_rest(self, stamp_ns: int) -> None:
+        """Between episodes in real time, like a base driver at rest: the robot's pose (at the
+        origin before the first episode) with a zero twist, and the ball where it lies (none
+        before the first episode). In lockstep the clock stands still between episodes, and a
+        state stamped again with the last one's stamp would be taken for it: none is sent."""
+        state = self.world.state
+        robot = RESTING if state is None else replace(state.robot, v=0.0, omega=0.0)
+        self._messages.fill_robot(robot, stamp_ns)
+        self.odom_publisher.publish(self._messages.odometry)
+        if state is not None:
+            set_time(self._messages.ball.header.stamp, stamp_ns)
+            self.ball_publisher.publish(self._messages.ball)
 
     def _publish_clock(self) -> None:
         set_time(self._messages.clock.clock, self._time_ns)

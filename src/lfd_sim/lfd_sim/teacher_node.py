@@ -12,15 +12,18 @@ as with limited commands), and the learner records what was wanted.
 
 from __future__ import annotations
 
+from dataclasses import replace
+from typing import Any
+
 from lfd_learner.command import Command
 from lfd_learner.controller import Step
 from lfd_learner.controller_node import ControllerNode
 from lfd_learner.nodes import spin
-from lfd_learner.parameters import declare
+from lfd_learner.parameters import Applier, declare
 
 from lfd_sim.teacher import TeacherPolicy, TeacherRules
 
-_RULES = {  # lfd_sim/teacher.py
+_RULES: dict[str, tuple[str, dict[str, Any]]] = {  # lfd_sim/teacher.py
     "k_phi": ("rad/s of turn per rad of ball bearing", {"at_least": 0.0}),
     "k_phi_dot": ("s: rad/s of turn per rad/s of bearing drift", {"at_least": 0.0}),
     "phi_drive": ("rad: beyond this bearing, turn in place", {"above": 0.0}),
@@ -32,12 +35,19 @@ class TeacherNode(ControllerNode):
     def __init__(self) -> None:
         super().__init__("teacher", drive_phases=["train", "teacher"], record_phases=[])
         defaults = TeacherRules()
-        parameters = {name: declare(self, name, getattr(defaults, name), description, **bound)
+        parameters = {name: declare(self, name, getattr(defaults, name), description, **bound,
+                                    apply=self._rule(name))
                       for name, (description, bound) in _RULES.items()}
-        rules = TeacherRules.from_parameters(parameters)
-        self.controller.policy = TeacherPolicy(rules, self.limits, self.dt)
+        self.policy = TeacherPolicy(TeacherRules.from_parameters(parameters), self.limits, self.dt)
+        self.controller.policy = self.policy
         self.sends_limited = declare(self, "limit_commands", False, "send commands within Table 1 "
                                      "(true) or the command the rules want, for the base to limit")
+
+    def _rule(self, name: str) -> Applier:
+        """Applies a gain or threshold of the rules, from the next step on."""
+        def apply(value: float) -> None:
+            self.policy.rules = replace(self.policy.rules, **{name: value})
+        return apply
 
     def command_of(self, step: Step) -> Command:
         return step.command if self.sends_limited else step.wanted
