@@ -206,6 +206,16 @@ def test_inputs_read_from_their_bytes_equal_the_decoded_messages() -> None:
         assert ball_from_cdr(serialize_message(ball)) == ball_from_msg(ball)
 
 
+@pytest.mark.parametrize("component", [math.inf, -math.inf, math.nan])
+def test_an_orientation_that_is_not_finite_gives_a_heading_that_is_not_finite(component: float) -> None:
+    """So that the controllers refuse it like a NaN position (bench/bench_faults.py's hostile
+    odometry: (0, 0, inf, 1) was read as a heading of 3 pi / 4 and driven on)."""
+    msg = OdometryMsg()
+    msg.pose.pose.orientation.z, msg.pose.pose.orientation.w = component, 1.0
+    for odometry in (odometry_from_msg(msg), odometry_from_cdr(serialize_message(msg))):
+        assert math.isnan(odometry.pose.theta)
+
+
 def test_big_endian_cdr_is_read_too() -> None:
     """Big-endian bytes from rosbags' serializer (rclpy only writes little-endian)."""
     store = get_typestore(Stores.ROS2_JAZZY)

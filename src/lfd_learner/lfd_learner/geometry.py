@@ -26,7 +26,10 @@ def quaternion_from_yaw(yaw: float) -> tuple[float, float, float, float]:
 
 
 def yaw_from_quaternion(x: float, y: float, z: float, w: float) -> float:
-    """The rotation about +z of a quaternion (its roll and pitch are ignored)."""
+    """The rotation about +z of a quaternion (its roll and pitch are ignored); NaN for one that is
+    not finite (atan2 makes (0, 0, inf, 1) a finite 3 pi / 4, which a learner drove on)."""
+    if not all(math.isfinite(c) for c in (x, y, z, w)):
+        return math.nan
     return math.atan2(2.0 * (w * z + x * y), 1.0 - 2.0 * (y * y + z * z))
 
 
