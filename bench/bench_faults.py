@@ -394,7 +394,9 @@ def kill_during_saves(directory: Path, kills: int, seed: int = 13) -> SaveFigure
                 if kill == kills:
                     break
                 time.sleep(3.5)  # its endpoints matched
-            end = episodes.run("critique", "critiq", kill % 100)
+            # A killed learner's readers stay matched until their lease runs out (20 s): the
+            # simulator may wait for that before this episode goes on (publishing.py).
+            end = episodes.run("critique", "critiq", kill % 100, timeout=120)
             client = node.create_client(ApplyCritique, "/learner/apply_critique")
             request = ApplyCritique.Request(
                 episode_id=end.episode_id, steps=list(range(end.steps)), g=[0.0] * end.steps
