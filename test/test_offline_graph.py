@@ -246,7 +246,7 @@ def test_replayed_with_its_clock_the_bag_teaches_a_fresh_learner_the_same(
     records the same demonstrations, and drives the first critique episode (the one driven
     with the memory of the train episodes) as the original learner did. The replay is open loop
     at the speed of the lockstep run: the learner's stale-input stop (a safety feature of the
-    live robot, not under test here) is given 1 s of sim time, so that a loaded machine delays
+    live robot, not under test here) is given 5 s of sim time, so that a loaded machine delays
     the replay without changing what the learner does."""
     memory_file = tmp_path / "replayed.npz"
     with spinning_node("offline_replay_test") as node:
@@ -254,7 +254,7 @@ def test_replayed_with_its_clock_the_bag_teaches_a_fresh_learner_the_same(
         statuses: list[MemoryStatus] = []
         node.create_subscription(Decision, "lfd/decision", decisions.append, RECEIVED)
         node.create_subscription(MemoryStatus, "lfd/memory", statuses.append, STATUS_QOS)
-        _start_learner(node_processes, tmp_path, memory_file, input_timeout=1.0)
+        _start_learner(node_processes, tmp_path, memory_file, input_timeout=5.0)
         assert wait_for(lambda: statuses, TIMEOUT), "no learner"
         player = _start(node_processes, tmp_path, "lfd_bag", "player", bag=str(session.bag),
                         message_order="sent", wait_for_subscribers=1,
