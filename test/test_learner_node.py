@@ -994,7 +994,7 @@ def test_parameters_are_applied_at_run_time_or_read_only(
     response = world.critique(2, range(10), [0.0] * 10)
     assert response.success, response.message
     critiqued = [CritiquedStep(np.array(d.observation), tuple(d.datapoint), 0.0) for d in decisions]
-    _, changes = critique_update(before_critique, critiqued, kappa=0.2)
+    _, changes, _ = critique_update(before_critique, critiqued, kappa=0.2)
     assert list(response.m_after) == [c.m_after for c in changes]
     assert changes != critique_update(before_critique, critiqued)[1]  # kappa 0.1 would differ
 
