@@ -116,6 +116,12 @@ learner:
     # at rest. Not in the paper, whose teacher the simulator started; the rule-based teacher
     # commands from its first step, so its demonstrations are unchanged.
     demonstration_from_first_command: true
+    # s: a critique request that arrives later than this after it was sent is dropped (its DDS
+    # lifespan). Across a network partition DDS resends a lost request when the link returns;
+    # the critic gave up on it after its learner_timeout and told the teacher it failed, so it
+    # must not be applied then. At most the critic's learner_timeout; needs the robot's and the
+    # workstation's clocks to agree to well within it (README, "On a robot").
+    critique_lifespan: 5.0
 
 critic:
   ros__parameters:
@@ -136,7 +142,7 @@ critic:
     # The learner's service that applies per-step labels to its memory (paper Eq. 3).
     learner_service: /learner/apply_critique
     # Seconds to wait for the learner (its service to appear and its answer); a critique it did
-    # not answer in time is refused and not logged.
+    # not answer in time is refused and not logged. At least the learner's critique_lifespan.
     learner_timeout: 5.0
     # Every accepted critique is appended here (JSON Lines, lfd_critic/critique_log.py).
     critique_log: ~/.ros/lfd/critiques.jsonl

@@ -116,3 +116,12 @@ class HeadlessGraph:
     @property
     def memory(self) -> Memory:
         return self.learner.memory
+
+
+def demonstrated_memory(parameters: Path, conditions: Sequence[InitialCondition]) -> Memory:
+    """The learner's memory after the teacher demonstrated from each of the initial conditions,
+    as the graph would build it (in a fraction of a second instead of their real time)."""
+    graph = HeadlessGraph(parameters)
+    for initial in conditions:
+        graph.run_episode("train", initial)
+    return graph.memory

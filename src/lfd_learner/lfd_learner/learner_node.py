@@ -10,7 +10,14 @@ Besides what every ControllerNode does (controller_node.py):
     serves     ~/apply_critique (lfd_msgs/srv/ApplyCritique): Eq. 3 over per-step labels of an
                episode it drove, with the advice operators some steps carry (learner.py); M is
                saved before the answer, and a refused request (or a failed save) leaves M and
-               its file exactly as they were
+               its file exactly as they were. A request that arrives more than
+               critique_lifespan s after it was sent is dropped unseen (its DDS lifespan): DDS
+               keeps resending a request the link lost, and without a lifespan one sent during a
+               network partition is applied when the link returns, long after the critic gave up
+               on it and told the teacher it failed (not logged, not published, and sent again if
+               the teacher retries). It must be at most the critic's learner_timeout, and the
+               hosts' clocks must agree to well within it (DDS judges the age by the sender's
+               timestamp).
                ~/approve (lfd_msgs/srv/Approve): an execution it drove enters M as a trajectory
                of its own; each approval goes out on lfd/approval (lfd_msgs/Approval)
                ~/demonstrate (std_srvs/srv/SetBool): true starts, false stops, a demonstration
@@ -50,7 +57,7 @@ from lfd_learner.learner_settings import OPERATOR_UPDATES, LearnerSettings
 from lfd_learner.memory import LOOKUPS, Memory
 from lfd_learner.memory_file import MemoryFileError, load_memory, save_memory
 from lfd_learner.messages import decision_msg, set_time, to_time
-from lfd_learner.nodes import COMMAND_QOS, DECISION_QOS, EVENT_QOS, STATUS_QOS, spin
+from lfd_learner.nodes import COMMAND_QOS, DECISION_QOS, EVENT_QOS, STATUS_QOS, request_qos, spin
 from lfd_learner.operators import OperatorError, advice_of
 from lfd_learner.parameters import Applier, declare, path_parameter
 from lfd_learner.policy import ACTIONS, MODELS
@@ -105,6 +112,9 @@ class LearnerNode(ControllerNode):
         declare(self, "operator_update", "credit", "how an advice operator is taken: credit, on the "
                 "datapoints used; execute, on the repeat, its steps added as datapoints",
                 choices=OPERATOR_UPDATES)
+        lifespan = declare(self, "critique_lifespan", 5.0, "s: a critique request older than "
+                           "this on arrival is dropped (at most the critic's learner_timeout)",
+                           above=0.0)
         settings = LearnerSettings.from_parameters(
             {name: self.get_parameter(name).value
              for name in (*LearnerSettings.parameter_names(), "position_limit")})
@@ -142,7 +152,8 @@ class LearnerNode(ControllerNode):
         self.demonstration_publisher = self.create_publisher(DemonstrationEvent, "lfd/demonstration",
                                                              EVENT_QOS)
         self.approval_publisher = self.create_publisher(Approval, "lfd/approval", EVENT_QOS)
-        self.create_service(ApplyCritique, "~/apply_critique", self._on_apply_critique)
+        self.create_service(ApplyCritique, "~/apply_critique", self._on_apply_critique,
+                            qos_profile=request_qos(lifespan))
         self.create_service(Approve, "~/approve", self._on_approve)
         self.create_service(SetBool, "~/demonstrate", self._on_demonstrate)
         self._publish_status()

@@ -20,6 +20,9 @@ QoS of the topics (the README's topic table):
                    so that a view never holds back a lockstep simulator
     /clock of a replay  the player's: best effort, the last one (REPLAY_CLOCK_QOS, as `ros2 bag
                    play --clock` offers it)
+
+Services take rclpy's default; one whose request must not be carried out late (after a network
+partition, when its caller has given up) takes request_qos, with a lifespan.
 """
 
 from __future__ import annotations
@@ -30,6 +33,7 @@ from pathlib import Path
 from typing import NoReturn
 
 import rclpy
+from rclpy.duration import Duration
 from rclpy.exceptions import NameValidationException, ParameterException
 from rclpy.executors import Executor, ExternalShutdownException
 from rclpy.experimental.events_executor import EventsExecutor
@@ -62,6 +66,13 @@ def exit_with_error(error: Exception) -> NoReturn:
     rclpy.try_shutdown()
     print(f"{Path(sys.argv[0]).name}: error: {' '.join(str(error).split())}", file=sys.stderr)
     raise SystemExit(1)
+
+
+def request_qos(lifespan: float) -> QoSProfile:
+    """rclpy's default for services (reliable, the last 10, volatile), with requests that arrive
+    more than lifespan s (positive) after they were sent dropped."""
+    return QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE,
+                      durability=DurabilityPolicy.VOLATILE, lifespan=Duration(seconds=lifespan))
 
 
 def spin(node_factory: Callable[[], Node], args: list[str] | None = None,

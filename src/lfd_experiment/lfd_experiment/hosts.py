@@ -1,0 +1,462 @@
+"""The graph over two hosts on one machine: a robot and a workstation made of Linux network
+namespaces joined by a veth pair, each with an address of its own, for the tests and benchmarks
+of the split graph (README, "On a robot").
+
+    with two_hosts(domain_id, log_dir) as hosts:
+        hosts.robot.start("lfd_sim", "simulator", arguments)   # runs in the robot's namespace
+        probe = hosts.workstation.probe("ws_probe")            # a node of the caller's there
+        with hosts.partition():                                # the link is down in the block
+            ...
+
+A host's processes see its namespace only: its loopback and its end of the link. Each host has
+the ROS environment a user gives the two machines (ros_environment). The namespaces share the
+machine's /dev/shm, but Fast DDS 2.x tells hosts apart by a hash of their IPv4 addresses
+(utils/Host.hpp) and uses shared memory within one host only: whatever goes from one host to
+the other crosses the link, and a partition cuts it (the partition test shows it).
+
+A partition is the robot's end of the link set down (`tc netem` is not available here): what a
+robot sees when its Wi-Fi drops. The kernel removes the robot's route over the link until the
+link is up again, when it puts it back.
+
+Everything started is stopped at the end of the block, failures included: the probes, each
+node's process group, anything left in either namespace (`ip netns pids`, all of it started
+here: the namespaces' names are unique to the block), and the namespaces, with the link. Needs
+root (network namespaces) and `ip` (iproute2).
+"""
+
+from __future__ import annotations
+
+import contextlib
+import ctypes
+import dataclasses
+import multiprocessing
+import os
+import secrets
+import shutil
+import signal
+import subprocess
+import threading
+import time
+from collections.abc import Iterable, Iterator, Mapping, Sequence
+from dataclasses import dataclass, field
+from multiprocessing.managers import BaseManager
+from pathlib import Path
+from typing import Any, NamedTuple
+
+from lfd_experiment.graph import NodeProcess, executable_path, node_process, ros_arguments
+
+NETNS_DIR = Path("/run/netns")  # where `ip netns` keeps the namespaces
+_CLONE_NEWNET = 0x40000000
+SUBNET = "10.215.0"  # private to the two namespaces: no other network can see it
+STOP_TIMEOUT = 5.0  # s for a process to end after SIGINT
+
+
+class HostsError(RuntimeError):
+    """The two hosts cannot be made or driven here (not root, no iproute2, no namespaces)."""
+
+
+def unavailable() -> str | None:
+    """Why two hosts cannot be made on this machine, or None if they can be tried."""
+    if os.geteuid() != 0:
+        return "network namespaces need root"
+    if shutil.which("ip") is None:
+        return "`ip` (iproute2) is not installed"
+    return None
+
+
+def ros_environment(domain_id: int, peer: str, discovery: str = "static_peers") -> dict[str, str]:
+    """The ROS environment of a host whose peer (the other host) has the address peer.
+
+    static_peers (what the README recommends): discovery within the host and with the peer by
+    unicast, no multicast; subnet: Jazzy's default, multicast discovery on every link.
+    """
+    if discovery == "static_peers":
+        return {"ROS_DOMAIN_ID": str(domain_id), "ROS_AUTOMATIC_DISCOVERY_RANGE": "LOCALHOST",
+                "ROS_STATIC_PEERS": peer}
+    if discovery == "subnet":
+        return {"ROS_DOMAIN_ID": str(domain_id), "ROS_AUTOMATIC_DISCOVERY_RANGE": "SUBNET",
+                "ROS_STATIC_PEERS": ""}
+    raise ValueError(f"discovery must be 'static_peers' or 'subnet', got {discovery!r}")
+
+
+def _ip(*args: str) -> None:
+    result = subprocess.run(["ip", *args], capture_output=True, text=True, timeout=30)
+    if result.returncode != 0:
+        raise HostsError(f"`ip {' '.join(args)}` failed: {result.stderr.strip()}")
+
+
+@dataclass
+class Host:
+    """One host: a network namespace with its end of the link."""
+
+    name: str
+    namespace: str
+    interface: str
+    address: str
+    environment: dict[str, str]
+    log_dir: Path
+    processes: list[NodeProcess] = field(default_factory=list)
+    _probes: list[tuple[BaseManager, HostNode]] = field(default_factory=list)
+
+    def command(self, argv: Sequence[str]) -> list[str]:
+        """argv run on this host."""
+        return ["ip", "netns", "exec", self.namespace, *argv]
+
+    def env(self) -> dict[str, str]:
+        return {**os.environ, **self.environment}
+
+    def start(self, package: str, executable: str, arguments: Sequence[str] = (),
+              name: str | None = None) -> NodeProcess:
+        """`ros2 run package executable arguments...` on this host, stopped at the end."""
+        process = node_process(package, executable, arguments=arguments, env=self.env(),
+                               log_dir=self.log_dir, name=name)
+        process = dataclasses.replace(process, command=self.command(process.command))
+        self.processes.append(process.start())
+        return process
+
+    def run(self, package: str, executable: str, *arguments: str,
+            timeout: float = 120.0) -> subprocess.CompletedProcess[str]:
+        """A tool (`teach ...`) on this host, to its end."""
+        command = self.command([str(executable_path(package, executable)), *arguments])
+        return subprocess.run(command, env=self.env(), capture_output=True, text=True,
+                              timeout=timeout, stdin=subprocess.DEVNULL)
+
+    def probe(self, name: str) -> HostNode:
+        """A node of the caller's on this host (HostNode), in a process of its own there."""
+        manager = _ProbeManager(ctx=multiprocessing.get_context("spawn"))
+        manager.start(_enter_namespace, (self.namespace, self.environment))
+        try:
+            probe = manager.HostNode(name)  # type: ignore[attr-defined]
+        except BaseException:
+            manager.shutdown()
+            raise
+        self._probes.append((manager, probe))
+        return probe
+
+    def stop(self) -> None:
+        """Stop the probes and every process started on this host, then anything left in its
+        namespace."""
+        for manager, probe in self._probes:
+            with contextlib.suppress(Exception):  # a probe that failed is ended all the same
+                probe.close()
+            manager.shutdown()
+        self._probes.clear()
+        for process in reversed(self.processes):
+            process.stop(STOP_TIMEOUT)
+        self.processes.clear()
+        deadline = time.monotonic() + STOP_TIMEOUT
+        while pids := _namespace_pids(self.namespace):
+            for pid in pids:
+                with contextlib.suppress(ProcessLookupError):
+                    os.kill(pid, signal.SIGKILL)
+            if time.monotonic() > deadline:
+                raise HostsError(f"processes {pids} in {self.namespace} do not end")
+            time.sleep(0.05)
+
+
+def _namespace_pids(namespace: str) -> list[int]:
+    result = subprocess.run(["ip", "netns", "pids", namespace], capture_output=True, text=True,
+                            timeout=30)
+    return [int(pid) for pid in result.stdout.split()] if result.returncode == 0 else []
+
+
+# Where the graph's nodes run on a robot (README, "On a robot"): node -> (host, package).
+PLACEMENT = {"simulator": ("robot", "lfd_sim"), "learner": ("robot", "lfd_learner"),
+             "critic": ("workstation", "lfd_critic"), "recorder": ("workstation", "lfd_bag")}
+# Who publishes and who subscribes each topic that crosses the link, by node name.
+SPLIT_ENDPOINTS = {
+    "/odom": ({"simulator"}, {"learner", "critic", "recorder"}),
+    "/ball": ({"simulator"}, {"learner", "critic", "recorder"}),
+    "/cmd_vel": ({"learner"}, {"simulator", "recorder"}),
+    "/lfd/episode": ({"simulator"}, {"learner", "critic", "recorder"}),
+    "/lfd/decision": ({"learner"}, {"critic", "recorder"}),
+    "/lfd/memory": ({"learner"}, {"recorder"}),
+}
+
+
+class Link(NamedTuple):
+    """When the link went down and came up again: monotonic and wall-clock (system) times."""
+
+    down_monotonic_ns: int
+    down_wall_ns: int
+    up_monotonic_ns: int
+    up_wall_ns: int
+
+
+@dataclass
+class TwoHosts:
+    robot: Host
+    workstation: Host
+
+    def set_link(self, up: bool) -> tuple[int, int]:
+        """Bring the robot's end of the link up or down; the monotonic and wall times after."""
+        _ip("-n", self.robot.namespace, "link", "set", self.robot.interface, "up" if up else "down")
+        return time.monotonic_ns(), time.time_ns()
+
+    @contextlib.contextmanager
+    def partition(self) -> Iterator[list[Link]]:
+        """The link is down inside the block; afterwards the list holds its Link times."""
+        times: list[Link] = []
+        down = self.set_link(False)
+        try:
+            yield times
+        finally:
+            times.append(Link(*down, *self.set_link(True)))
+
+
+def start_node(hosts: TwoHosts, name: str, params_files: Sequence[Path],
+               parameters: Mapping[str, object], host: str | None = None) -> NodeProcess:
+    """One of the graph's nodes on its host of PLACEMENT (or on host)."""
+    place, package = PLACEMENT[name]
+    arguments = ros_arguments(params_files, parameters, node_name=name)
+    return getattr(hosts, host or place).start(package, name, arguments)
+
+
+@contextlib.contextmanager
+def two_hosts(domain_id: int, log_dir: Path, discovery: str = "static_peers") -> Iterator[TwoHosts]:
+    """A robot (address SUBNET.1) and a workstation (SUBNET.2) joined by a link, for the block.
+
+    Raises:
+        HostsError: the namespaces or the link cannot be made (the reason from `ip`).
+    """
+    if reason := unavailable():
+        raise HostsError(reason)
+    token = secrets.token_hex(3)
+    names = {"robot": (f"lfd-{token}-robot", f"lfd{token}r", f"{SUBNET}.1"),
+             "workstation": (f"lfd-{token}-workstation", f"lfd{token}w", f"{SUBNET}.2")}
+    peers = {"robot": f"{SUBNET}.2", "workstation": f"{SUBNET}.1"}
+    hosts = {name: Host(name, namespace, interface, address,
+                        ros_environment(domain_id, peers[name], discovery), log_dir)
+             for name, (namespace, interface, address) in names.items()}
+    created: list[str] = []
+    try:
+        for host in hosts.values():
+            _ip("netns", "add", host.namespace)
+            created.append(host.namespace)
+        robot, workstation = hosts["robot"], hosts["workstation"]
+        _ip("link", "add", robot.interface, "netns", robot.namespace, "type", "veth",
+            "peer", "name", workstation.interface, "netns", workstation.namespace)
+        for host in hosts.values():
+            _ip("-n", host.namespace, "address", "add", f"{host.address}/24", "dev", host.interface)
+            _ip("-n", host.namespace, "link", "set", "lo", "up")
+            _ip("-n", host.namespace, "link", "set", host.interface, "up")
+        yield TwoHosts(robot, workstation)
+    finally:
+        try:
+            for host in reversed(hosts.values()):
+                if host.namespace in created:
+                    host.stop()
+        finally:
+            for namespace in reversed(created):
+                _ip("netns", "delete", namespace)
+
+
+# A node of the caller's on a host ---------------------------------------------------------
+
+def _enter_namespace(namespace: str, environment: Mapping[str, str]) -> None:
+    """Move this (still single-threaded) process into the namespace, before any DDS socket."""
+    libc = ctypes.CDLL(None, use_errno=True)
+    fd = os.open(NETNS_DIR / namespace, os.O_RDONLY)
+    try:
+        if libc.setns(fd, _CLONE_NEWNET) != 0:
+            error = ctypes.get_errno()
+            raise OSError(error, f"cannot enter the network namespace {namespace}: {os.strerror(error)}")
+    finally:
+        os.close(fd)
+    os.environ.update(environment)
+
+
+class EpisodeSeen(NamedTuple):
+    event: int
+    episode_id: int
+    phase: str
+    outcome: int
+    steps: int
+    start_ns: int
+    end_ns: int
+    received_ns: int  # time.monotonic_ns(): the machine's clock, shared by the namespaces
+
+
+class CommandSeen(NamedTuple):
+    stamp_ns: int
+    v: float
+    omega: float
+    received_ns: int
+
+
+class StampSeen(NamedTuple):
+    stamp_ns: int
+    received_ns: int
+
+
+class DecisionSeen(NamedTuple):
+    episode_id: int
+    step: int
+    stamp_ns: int
+    datapoints: tuple[int, ...]  # the datapoint used, per lookup group
+    received_ns: int
+
+
+class Answer(NamedTuple):
+    success: bool
+    message: str
+    seconds: float  # from the call to the answer
+
+
+class HostNode:
+    """A node in a Context of its own, spun in a thread, on the host it was made on (Host.probe):
+    it keeps what it receives of the graph's topics there (reliably, all of it) and calls the
+    graph's services; everything it returns is plain values, across processes.
+
+    Topics kept: lfd/episode, lfd/memory (revisions), cmd_vel (TwistStamped), odom, ball,
+    lfd/decision, each with the monotonic time it arrived.
+    """
+
+    def __init__(self, name: str) -> None:
+        import rclpy
+        from geometry_msgs.msg import PoseStamped, TwistStamped
+        from lfd_learner.controller_node import EPISODE_QOS
+        from lfd_learner.learner_node import STATUS_QOS
+        from lfd_learner.messages import to_ns
+        from nav_msgs.msg import Odometry
+        from rclpy.executors import SingleThreadedExecutor
+        from rclpy.node import Node
+        from rclpy.qos import HistoryPolicy, QoSProfile, ReliabilityPolicy
+
+        from lfd_msgs.msg import Decision, EpisodeEvent, MemoryStatus
+
+        self._rclpy = rclpy
+        self.context = rclpy.Context()
+        rclpy.init(context=self.context)
+        self.node = Node(name, context=self.context)
+        self._clients: dict[str, Any] = {}
+        self._lock = threading.Lock()
+        self.episodes: list[EpisodeSeen] = []
+        self.revisions: list[tuple[int, int]] = []  # (revision, received_ns)
+        self.commands: list[CommandSeen] = []
+        self.odometry: list[StampSeen] = []
+        self.balls: list[StampSeen] = []
+        self.decisions: list[DecisionSeen] = []
+        every = QoSProfile(history=HistoryPolicy.KEEP_ALL, reliability=ReliabilityPolicy.RELIABLE)
+
+        def keep(into: list, convert: Any) -> Any:
+            def callback(msg: Any) -> None:
+                seen = convert(msg, time.monotonic_ns())
+                with self._lock:
+                    into.append(seen)
+            return callback
+
+        subscribe = self.node.create_subscription
+        subscribe(EpisodeEvent, "lfd/episode", keep(self.episodes, lambda m, t: EpisodeSeen(
+            m.event, m.episode_id, m.phase, m.outcome, m.steps, to_ns(m.start_stamp),
+            to_ns(m.end_stamp), t)), EPISODE_QOS)
+        subscribe(MemoryStatus, "lfd/memory", keep(self.revisions, lambda m, t: (m.revision, t)),
+                  STATUS_QOS)
+        subscribe(TwistStamped, "cmd_vel", keep(self.commands, lambda m, t: CommandSeen(
+            to_ns(m.header.stamp), m.twist.linear.x, m.twist.angular.z, t)), every)
+        subscribe(Odometry, "odom", keep(self.odometry, lambda m, t: StampSeen(
+            to_ns(m.header.stamp), t)), every)
+        subscribe(PoseStamped, "ball", keep(self.balls, lambda m, t: StampSeen(
+            to_ns(m.header.stamp), t)), every)
+        subscribe(Decision, "lfd/decision", keep(self.decisions, lambda m, t: DecisionSeen(
+            m.episode_id, m.step, to_ns(m.header.stamp), tuple(m.datapoint), t)), every)
+        self.executor = SingleThreadedExecutor(context=self.context)
+        self.executor.add_node(self.node)
+        self._thread = threading.Thread(target=self.executor.spin, daemon=True)
+        self._thread.start()
+
+    def seen(self, what: str) -> list:
+        """A copy of what was kept of one topic: episodes, revisions, commands, odometry, balls
+        or decisions."""
+        with self._lock:
+            return list(getattr(self, what))
+
+    def clear(self, what: str) -> None:
+        with self._lock:
+            getattr(self, what).clear()
+
+    def end_of(self, episode_id: int, timeout: float) -> EpisodeSeen | None:
+        """The END event of the episode, waiting up to timeout s for it."""
+        deadline = time.monotonic() + timeout
+        while time.monotonic() < deadline:
+            with self._lock:
+                for seen in self.episodes:
+                    if seen.episode_id == episode_id and seen.event == 1:  # EpisodeEvent.END
+                        return seen
+            time.sleep(0.01)
+        return None
+
+    def endpoints(self, topic: str) -> tuple[list[str], list[str]]:
+        """The names of the nodes publishing and subscribing the topic, as this host sees them."""
+        return ([info.node_name for info in self.node.get_publishers_info_by_topic(topic)],
+                [info.node_name for info in self.node.get_subscriptions_info_by_topic(topic)])
+
+    def wait_for_endpoints(self, expected: Mapping[str, tuple[Iterable[str], Iterable[str]]],
+                           timeout: float) -> None:
+        """graph.wait_for_endpoints, as this host sees the graph."""
+        from lfd_experiment.graph import wait_for_endpoints
+
+        wait_for_endpoints(self.node, expected, timeout)
+
+    def reset(self, phase: str, set_name: str, index: int, timeout: float) -> tuple[bool, str, int]:
+        """/simulator/reset: (success, message, episode id)."""
+        from lfd_msgs.srv import Reset
+
+        response = self._call(Reset, "/simulator/reset",
+                              Reset.Request(phase=phase, set=set_name, index=index), timeout)
+        return response.success, response.message, response.episode_id
+
+    def critique(self, episode_id: int, ranges: Sequence[tuple[float, float, float]],
+                 timeout: float) -> Answer:
+        """/critic/critique of labelled (start, end, g) ranges, timed from call to answer."""
+        from lfd_msgs.msg import CritiqueRange
+        from lfd_msgs.srv import Critique
+
+        request = Critique.Request(episode_id=episode_id, source="human",
+                                   ranges=[CritiqueRange(start=a, end=b, g=g) for a, b, g in ranges])
+        start = time.monotonic()
+        response = self._call(Critique, "/critic/critique", request, timeout)
+        return Answer(response.success, response.message, time.monotonic() - start)
+
+    def critic_episode(self, episode_id: int, timeout: float) -> tuple[str, list[DecisionSeen]]:
+        """/critic/get_episode: "" and the learner's decisions as the critic holds them, or why
+        it has no complete record of the episode and no decisions."""
+        from lfd_learner.messages import to_ns
+
+        from lfd_msgs.srv import GetEpisode
+
+        response = self._call(GetEpisode, "/critic/get_episode", GetEpisode.Request(episode_id=episode_id),
+                              timeout)
+        if not response.success:
+            return response.message, []
+        return "", [DecisionSeen(d.episode_id, d.step, to_ns(d.header.stamp), tuple(d.datapoint), 0)
+                    for d in response.decisions]
+
+    def _call(self, service_type: type, name: str, request: Any, timeout: float) -> Any:
+        """The answer; one client per service, kept, so that only the first call waits for the
+        service to be discovered."""
+        if name not in self._clients:
+            self._clients[name] = self.node.create_client(service_type, name)
+        client = self._clients[name]
+        if not client.wait_for_service(timeout_sec=timeout):
+            raise TimeoutError(f"{name} is not available after {timeout} s")
+        answered = threading.Event()
+        future = client.call_async(request)
+        future.add_done_callback(lambda _: answered.set())
+        if not answered.wait(timeout):
+            client.remove_pending_request(future)
+            raise TimeoutError(f"{name} did not answer within {timeout} s")
+        return future.result()
+
+    def close(self) -> None:
+        self.executor.shutdown()
+        self._thread.join(timeout=10)
+        self.node.destroy_node()
+        self._rclpy.try_shutdown(context=self.context)
+
+
+class _ProbeManager(BaseManager):
+    pass
+
+
+_ProbeManager.register("HostNode", HostNode)
