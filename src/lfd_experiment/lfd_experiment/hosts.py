@@ -8,11 +8,13 @@ of the split graph (README, "On a robot").
         with hosts.partition():                                # the link is down in the block
             ...
 
-A host's processes see its namespace only: its loopback and its end of the link. Each host has
-the ROS environment a user gives the two machines (ros_environment). The namespaces share the
-machine's /dev/shm, but Fast DDS 2.x tells hosts apart by a hash of their IPv4 addresses
-(utils/Host.hpp) and uses shared memory within one host only: whatever goes from one host to
-the other crosses the link, and a partition cuts it (the partition test shows it).
+A host's processes see its namespace only: its loopback and its end of the link, and a
+/dev/shm of its own (a directory of the machine's, bound over /dev/shm in each of the host's
+processes): Fast DDS's shared-memory transport joins the processes of one host, as on a real
+machine, and nothing else, not the other host and not other Fast DDS users of the machine (with
+one /dev/shm the two hosts' participants, numbered alike in each namespace, shared its port
+files, and the workstation did not learn the robot's node names). Each host has the ROS
+environment a user gives the two machines (ros_environment).
 
 A partition is the robot's end of the link set down (`tc netem` is not available here): what a
 robot sees when its Wi-Fi drops. The kernel removes the robot's route over the link until the
@@ -46,7 +48,9 @@ from typing import Any, NamedTuple
 from lfd_experiment.graph import NodeProcess, executable_path, node_process, ros_arguments
 
 NETNS_DIR = Path("/run/netns")  # where `ip netns` keeps the namespaces
-_CLONE_NEWNET = 0x40000000
+SHM = Path("/dev/shm")
+_CLONE_NEWNET, _CLONE_NEWNS = 0x40000000, 0x00020000
+_MS_BIND, _MS_REC, _MS_SLAVE = 0x1000, 0x4000, 0x80000
 SUBNET = "10.215.0"  # private to the two namespaces: no other network can see it
 STOP_TIMEOUT = 5.0  # s for a process to end after SIGINT
 
@@ -95,12 +99,15 @@ class Host:
     address: str
     environment: dict[str, str]
     log_dir: Path
+    shm: Path  # the host's /dev/shm
     processes: list[NodeProcess] = field(default_factory=list)
     _probes: list[tuple[BaseManager, HostNode]] = field(default_factory=list)
 
     def command(self, argv: Sequence[str]) -> list[str]:
-        """argv run on this host."""
-        return ["ip", "netns", "exec", self.namespace, *argv]
+        """argv run on this host (`ip netns exec` gives the process a mount namespace of its own,
+        where the bind mount stays)."""
+        return ["ip", "netns", "exec", self.namespace, "sh", "-c", 'mount --bind "$0" /dev/shm && exec "$@"',
+                str(self.shm), *argv]
 
     def env(self) -> dict[str, str]:
         return {**os.environ, **self.environment}
@@ -124,7 +131,7 @@ class Host:
     def probe(self, name: str) -> HostNode:
         """A node of the caller's on this host (HostNode), in a process of its own there."""
         manager = _ProbeManager(ctx=multiprocessing.get_context("spawn"))
-        manager.start(_enter_namespace, (self.namespace, self.environment))
+        manager.start(_enter_host, (self.namespace, self.shm, self.environment))
         try:
             probe = manager.HostNode(name)  # type: ignore[attr-defined]
         except BaseException:
@@ -226,13 +233,14 @@ def two_hosts(domain_id: int, log_dir: Path, discovery: str = "static_peers") ->
              "workstation": (f"lfd-{token}-workstation", f"lfd{token}w", f"{SUBNET}.2")}
     peers = {"robot": f"{SUBNET}.2", "workstation": f"{SUBNET}.1"}
     hosts = {name: Host(name, namespace, interface, address,
-                        ros_environment(domain_id, peers[name], discovery), log_dir)
+                        ros_environment(domain_id, peers[name], discovery), log_dir, SHM / namespace)
              for name, (namespace, interface, address) in names.items()}
     created: list[str] = []
     try:
         for host in hosts.values():
             _ip("netns", "add", host.namespace)
             created.append(host.namespace)
+            host.shm.mkdir(mode=0o1777)
         robot, workstation = hosts["robot"], hosts["workstation"]
         _ip("link", "add", robot.interface, "netns", robot.namespace, "type", "veth",
             "peer", "name", workstation.interface, "netns", workstation.namespace)
@@ -247,22 +255,33 @@ def two_hosts(domain_id: int, log_dir: Path, discovery: str = "static_peers") ->
                 if host.namespace in created:
                     host.stop()
         finally:
+            for host in hosts.values():
+                shutil.rmtree(host.shm, ignore_errors=True)
             for namespace in reversed(created):
                 _ip("netns", "delete", namespace)
 
 
 # A node of the caller's on a host ---------------------------------------------------------
 
-def _enter_namespace(namespace: str, environment: Mapping[str, str]) -> None:
-    """Move this (still single-threaded) process into the namespace, before any DDS socket."""
+def _enter_host(namespace: str, shm: Path, environment: Mapping[str, str]) -> None:
+    """Move this (still single-threaded) process onto the host, before any DDS socket or shared
+    memory: its network namespace, and a mount namespace with the host's /dev/shm, as
+    Host.command does."""
     libc = ctypes.CDLL(None, use_errno=True)
+
+    def check(result: int, what: str) -> None:
+        if result != 0:
+            error = ctypes.get_errno()
+            raise OSError(error, f"cannot {what}: {os.strerror(error)}")
+
     fd = os.open(NETNS_DIR / namespace, os.O_RDONLY)
     try:
-        if libc.setns(fd, _CLONE_NEWNET) != 0:
-            error = ctypes.get_errno()
-            raise OSError(error, f"cannot enter the network namespace {namespace}: {os.strerror(error)}")
+        check(libc.setns(fd, _CLONE_NEWNET), f"enter the network namespace {namespace}")
     finally:
         os.close(fd)
+    check(libc.unshare(_CLONE_NEWNS), "make a mount namespace")
+    check(libc.mount(None, b"/", None, _MS_REC | _MS_SLAVE, None), "make the mounts private")
+    check(libc.mount(bytes(shm), bytes(SHM), None, _MS_BIND, None), f"bind {shm} over {SHM}")
     os.environ.update(environment)
 
 
@@ -362,8 +381,16 @@ class HostNode:
             m.episode_id, m.step, to_ns(m.header.stamp), tuple(m.datapoint), t)), every)
         self.executor = SingleThreadedExecutor(context=self.context)
         self.executor.add_node(self.node)
-        self._thread = threading.Thread(target=self.executor.spin, daemon=True)
+        self._thread = threading.Thread(target=self._spin, daemon=True)
         self._thread.start()
+
+    def _spin(self) -> None:
+        from rclpy.executors import ExternalShutdownException
+        from rclpy.impl.implementation_singleton import rclpy_implementation
+
+        # close() shuts the executor down under a spin that may still be using its handles
+        with contextlib.suppress(ExternalShutdownException, rclpy_implementation.InvalidHandle):
+            self.executor.spin()
 
     def seen(self, what: str) -> list:
         """A copy of what was kept of one topic: episodes, revisions, commands, odometry, balls
