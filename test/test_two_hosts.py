@@ -1,6 +1,6 @@
 """The graph split over two hosts, as on a real robot: the robot runs the simulator (in real
-time, as a base driver) and the learner; the workstation runs the critic, the recorder and the
-teacher's `teach` tool. The hosts are Linux network namespaces joined by a veth pair
+time, as a base driver) and the learner; the workstation runs the critic, the recorder, the
+critique page and the teacher's `teach` tool. The hosts are Linux network namespaces joined by a veth pair
 (lfd_experiment/hosts.py), each host with the ROS environment the README gives it ("On a
 robot"); a partition is the link set down for a few seconds.
 
@@ -56,6 +56,7 @@ DT_NS = 40_000_000  # config/lfd.yaml: control_rate 25 Hz
 LEARNER_TIMEOUT = 5.0  # s, the critic's learner_timeout in config/lfd.yaml
 PARTITION = LEARNER_TIMEOUT + 2.0  # s: long enough for a critique to time out inside it
 COMPLETION = 3.0  # s for the critic to take in an episode's last messages after its END
+PAGE = "http://127.0.0.1:8080"  # the critique page, on the workstation (config/lfd.yaml)
 ROBOT_TOPICS = tuple(SPLIT_ENDPOINTS)
 
 
@@ -149,6 +150,7 @@ def bed(tmp_path_factory: pytest.TempPathFactory) -> Iterator[Bed]:
         bed.start_learner()
         bed.start("critic", critique_log=str(bed.log_file))
         bed.start("recorder", output=str(bed.bag))
+        bed.start("page", world_parameters=str(PARAMETERS))
         bed.workstation.wait_for_endpoints(SPLIT_ENDPOINTS, TIMEOUT)
         bed.check_running()
         yield bed
@@ -212,6 +214,9 @@ def test_a_critique_on_the_workstation_changes_the_memory_on_the_robot(bed: Bed)
     assert code == 0, error
     line = next(line for line in listing.splitlines() if line.split()[:1] == [str(episode.episode_id)])
     assert line.split()[1] == "critique" and line.split()[2].startswith("critiq/")
+    status, listed, _ = bed.workstation.http("GET", f"{PAGE}/api/episodes")
+    assert status == 200 and {"id": episode.episode_id, "phase": "critique", "steps": episode.steps}.items() \
+        <= next(e for e in listed if e["id"] == episode.episode_id).items()
     before = load_memory(bed.memory_file)
     logged = len(read_log(bed.log_file))
 
@@ -228,7 +233,7 @@ def test_a_partition_keeps_the_robot_driving_refuses_critique_cleanly_and_heals(
     """The link goes down for PARTITION s during an episode, then up again.
 
     The robot drives on (its learner is next to its inputs), at its control rate. A critique
-    sent on the workstation meanwhile fails within the critic's learner_timeout with the reason,
+    sent from the critique page meanwhile fails within the critic's learner_timeout with the reason,
     and stays unapplied when the link returns (DDS would deliver the request then: the learner's
     critique_lifespan drops it). Afterwards, with no node restarted, the graph is whole again: the
     same critique succeeds, once; the episode run during the partition is listed; the bag stays
@@ -241,10 +246,12 @@ def test_a_partition_keeps_the_robot_driving_refuses_critique_cleanly_and_heals(
     episode_id = bed.start_episode(1)  # times out after 6 s: the partition falls inside it
     with bed.hosts.partition() as link:
         down = time.monotonic()
-        refused = bed.workstation.critique(critiqued.episode_id, ranges, TIMEOUT)
-        assert not refused.success
-        assert f"did not answer /learner/apply_critique within {LEARNER_TIMEOUT:g} s" in refused.message
-        assert refused.seconds < LEARNER_TIMEOUT + 2.0, "the refusal took longer than the timeout"
+        status, refused, seconds = bed.workstation.http("POST", f"{PAGE}/api/critique", {
+            "episode_id": critiqued.episode_id, "source": "human",
+            "ranges": [{"start": a, "end": b, "g": g} for a, b, g in ranges]})
+        assert status == 409, (status, refused)
+        assert f"did not answer /learner/apply_critique within {LEARNER_TIMEOUT:g} s" in refused["error"]
+        assert seconds < LEARNER_TIMEOUT + 2.0, "the refusal took longer than the timeout"
         time.sleep(max(0.0, PARTITION - (time.monotonic() - down)))
     (link,) = link
 
@@ -282,7 +289,7 @@ def test_a_partition_keeps_the_robot_driving_refuses_critique_cleanly_and_heals(
     lost = max(b - a for a, b in zip(stamps, stamps[1:], strict=False))
     print(f"\npartition of {(link.up_wall_ns - link.down_wall_ns) / 1e9:.1f} s: nothing recorded for "
           f"{(gap_end - gap_start) / 1e9:.1f} s; odometry lost for {lost / 1e9:.1f} s (keep last 100); "
-          f"{len(during)} steps driven in it; critique refused after {refused.seconds:.2f} s; "
+          f"{len(during)} steps driven in it; critique refused after {seconds:.2f} s; "
           f"odometry back on the workstation {(min(healed) - link.up_monotonic_ns) / 1e9:.2f} s "
           "after the link came up")
 

@@ -169,7 +169,8 @@ def _namespace_pids(namespace: str) -> list[int]:
 
 # Where the graph's nodes run on a robot (README, "On a robot"): node -> (host, package).
 PLACEMENT = {"simulator": ("robot", "lfd_sim"), "learner": ("robot", "lfd_learner"),
-             "critic": ("workstation", "lfd_critic"), "recorder": ("workstation", "lfd_bag")}
+             "critic": ("workstation", "lfd_critic"), "recorder": ("workstation", "lfd_bag"),
+             "page": ("workstation", "lfd_critic")}
 # Who publishes and who subscribes each topic that crosses the link, by node name.
 SPLIT_ENDPOINTS = {
     "/odom": ({"simulator"}, {"learner", "critic", "recorder"}),
@@ -458,6 +459,23 @@ class HostNode:
             return response.message, []
         return "", [DecisionSeen(d.episode_id, d.step, to_ns(d.header.stamp), tuple(d.datapoint), 0)
                     for d in response.decisions]
+
+    def http(self, method: str, url: str, body: Any = None, timeout: float = 60.0) -> tuple[int, Any, float]:
+        """A JSON request from this host (the critique page's interface): the status, the decoded
+        answer and the seconds it took."""
+        import json
+        import urllib.error
+        import urllib.request
+
+        data = None if body is None else json.dumps(body).encode()
+        request = urllib.request.Request(url, data=data, method=method,
+                                         headers={"Content-Type": "application/json"})
+        start = time.monotonic()
+        try:
+            with urllib.request.urlopen(request, timeout=timeout) as response:
+                return response.status, json.loads(response.read()), time.monotonic() - start
+        except urllib.error.HTTPError as error:
+            return error.code, json.loads(error.read() or b"null"), time.monotonic() - start
 
     def _call(self, service_type: type, name: str, request: Any, timeout: float) -> Any:
         """The answer; one client per service, kept, so that only the first call waits for the
