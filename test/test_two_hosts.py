@@ -121,11 +121,12 @@ class Bed:
 
     def recorded(self, until_ns: int) -> list:
         """The bag's messages on the robot's topics, read while it is being written, once it
-        holds every one sent up to until_ns (the recorder flushes every 0.5 s)."""
+        holds every one sent up to until_ns: its odometry runs a second past (the simulator
+        publishes odometry between episodes too; the recorder flushes every 0.5 s)."""
         def complete() -> list | None:
             messages = list(read_messages(self.bag, ROBOT_TOPICS))
             newest = max((to_ns(m.message.header.stamp) for m in messages if m.topic == "/odom"), default=0)
-            return messages if newest >= until_ns else None
+            return messages if newest >= until_ns + 1_000_000_000 else None
 
         messages = wait_for(complete, TIMEOUT, interval=0.2)
         assert messages is not None, f"the bag has no odometry up to {until_ns}"

@@ -8,13 +8,16 @@ of the split graph (README, "On a robot").
         with hosts.partition():                                # the link is down in the block
             ...
 
-A host's processes see its namespace only: its loopback and its end of the link, and a
-/dev/shm of its own (a directory of the machine's, bound over /dev/shm in each of the host's
-processes): Fast DDS's shared-memory transport joins the processes of one host, as on a real
-machine, and nothing else, not the other host and not other Fast DDS users of the machine (with
-one /dev/shm the two hosts' participants, numbered alike in each namespace, shared its port
-files, and the workstation did not learn the robot's node names). Each host has the ROS
-environment a user gives the two machines (ros_environment).
+A host's processes see its namespace only: its loopback and its end of the link, the /sys of
+its namespace, and a /dev/shm of its own (a directory of the machine's, bound over /dev/shm in
+each of the host's processes). Fast DDS shares memory between the participants it takes for one
+host's, telling hosts apart by their interfaces (their addresses, and MAC addresses read from
+/sys): so it does within a host, as on a real machine, and never between the two hosts or with
+other Fast DDS users of the machine. (With the machine's /dev/shm the two hosts' participants,
+numbered alike in each namespace, shared its port files, and with the machine's /sys a node of
+each host took the other's for one of its own host: either way the workstation's nodes missed
+the robot's data now and then.) Each host has the ROS environment a user gives the two machines
+(ros_environment).
 
 A partition is the robot's end of the link set down (`tc netem` is not available here): what a
 robot sees when its Wi-Fi drops. The kernel removes the robot's route over the link until the
@@ -51,6 +54,7 @@ NETNS_DIR = Path("/run/netns")  # where `ip netns` keeps the namespaces
 SHM = Path("/dev/shm")
 _CLONE_NEWNET, _CLONE_NEWNS = 0x40000000, 0x00020000
 _MS_BIND, _MS_REC, _MS_SLAVE = 0x1000, 0x4000, 0x80000
+_MNT_DETACH = 2
 SUBNET = "10.215.0"  # private to the two namespaces: no other network can see it
 STOP_TIMEOUT = 5.0  # s for a process to end after SIGINT
 
@@ -266,8 +270,8 @@ def two_hosts(domain_id: int, log_dir: Path, discovery: str = "static_peers") ->
 
 def _enter_host(namespace: str, shm: Path, environment: Mapping[str, str]) -> None:
     """Move this (still single-threaded) process onto the host, before any DDS socket or shared
-    memory: its network namespace, and a mount namespace with the host's /dev/shm, as
-    Host.command does."""
+    memory, as Host.command does: its network namespace, and a mount namespace with the host's
+    /sys (as `ip netns exec` mounts it) and /dev/shm."""
     libc = ctypes.CDLL(None, use_errno=True)
 
     def check(result: int, what: str) -> None:
@@ -282,6 +286,8 @@ def _enter_host(namespace: str, shm: Path, environment: Mapping[str, str]) -> No
         os.close(fd)
     check(libc.unshare(_CLONE_NEWNS), "make a mount namespace")
     check(libc.mount(None, b"/", None, _MS_REC | _MS_SLAVE, None), "make the mounts private")
+    check(libc.umount2(b"/sys", _MNT_DETACH), "unmount the machine's /sys")
+    check(libc.mount(b"sysfs", b"/sys", b"sysfs", 0, None), "mount the namespace's /sys")
     check(libc.mount(bytes(shm), bytes(SHM), None, _MS_BIND, None), f"bind {shm} over {SHM}")
     os.environ.update(environment)
 
@@ -335,9 +341,8 @@ class HostNode:
     def __init__(self, name: str) -> None:
         import rclpy
         from geometry_msgs.msg import PoseStamped, TwistStamped
-        from lfd_learner.controller_node import EPISODE_QOS
-        from lfd_learner.learner_node import STATUS_QOS
         from lfd_learner.messages import to_ns
+        from lfd_learner.nodes import EVENT_QOS, STATUS_QOS
         from nav_msgs.msg import Odometry
         from rclpy.executors import SingleThreadedExecutor
         from rclpy.node import Node
@@ -369,7 +374,7 @@ class HostNode:
         subscribe = self.node.create_subscription
         subscribe(EpisodeEvent, "lfd/episode", keep(self.episodes, lambda m, t: EpisodeSeen(
             m.event, m.episode_id, m.phase, m.outcome, m.steps, to_ns(m.start_stamp),
-            to_ns(m.end_stamp), t)), EPISODE_QOS)
+            to_ns(m.end_stamp), t)), EVENT_QOS)
         subscribe(MemoryStatus, "lfd/memory", keep(self.revisions, lambda m, t: (m.revision, t)),
                   STATUS_QOS)
         subscribe(TwistStamped, "cmd_vel", keep(self.commands, lambda m, t: CommandSeen(
