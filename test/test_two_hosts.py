@@ -96,19 +96,26 @@ class Bed:
         assert end is not None, f"episode {episode_id} did not end on the workstation"
         return end
 
-    def complete_episode(self, *indices: int) -> tuple[EpisodeSeen, list[DecisionSeen]]:
-        """The first critique episode of those of indices that the critic holds completely, and
-        its decisions as the critic has them. An episode can have holes: under load the learner
-        skips a step whose inputs went stale, and a node just started or discovered again can
-        miss an episode's first messages; the critic refuses to critique such an episode."""
+    def complete_episode(self, *indices: int,
+                         recorded: bool = False) -> tuple[EpisodeSeen, list[DecisionSeen]]:
+        """The first critique episode of those of indices that the critic holds completely (and,
+        if recorded, the bag too), and its decisions as the critic has them. An episode can have
+        holes: under load the learner skips a step whose inputs went stale, and a node just
+        started or discovered again can miss an episode's first messages; the critic refuses to
+        critique such an episode."""
         why = "no episodes"
         for index in indices:
             end = self.drive(index)
             decisions = wait_for(lambda end=end: self.workstation.critic_episode(end.episode_id, TIMEOUT)[1],
                                  COMPLETION)
-            if decisions:
+            why = "" if decisions else self.workstation.critic_episode(end.episode_id, TIMEOUT)[0]
+            if decisions and recorded:
+                steps = {m.message.step for m in self.recorded(end.end_ns)
+                         if m.topic == "/lfd/decision" and m.message.episode_id == end.episode_id}
+                if not {d.step for d in decisions} <= steps:
+                    why = f"episode {end.episode_id} is not all in the bag"
+            if not why:
                 return end, decisions
-            why = self.workstation.critic_episode(end.episode_id, TIMEOUT)[0]
         raise AssertionError(f"no complete episode among I_critiq {indices}: {why}")
 
     def teach(self, *arguments: str) -> tuple[int, str, str]:
@@ -299,7 +306,8 @@ def test_beyond_the_lease_the_hosts_forget_each_other_and_discover_each_other_ag
     """A partition that outlasts Fast DDS's participant lease (20 s without a word from the
     other host): the workstation forgets the robot. When the link is back the hosts discover
     each other again from the static peers' announcements, with no node restarted: the critic
-    reaches the learner, and an episode driven then is complete for the critic and recorded.
+    reaches the learner, and an episode driven then (once every pair of nodes has matched again:
+    the first can miss its first steps at one of them) is complete for the critic and recorded.
 
     (The ROS graph the workstation's running nodes see keeps the robot's endpoints without their
     node names afterwards, `_NODE_NAME_UNKNOWN_`, in rmw_fastrtps of Jazzy: the robot does not
@@ -319,14 +327,11 @@ def test_beyond_the_lease_the_hosts_forget_each_other_and_discover_each_other_ag
     rediscovered = (min(back()) - link.up_monotonic_ns) / 1e9
     bed.check_running()
 
-    episode, _ = bed.complete_episode(20, 16, 7, 12, 27)
+    episode, _ = bed.complete_episode(20, 16, 7, 12, 27, recorded=True)
     complete = (time.monotonic_ns() - link.up_monotonic_ns) / 1e9
     for critiqued in (episode, earlier):
         code, applied, error = bed.teach("critique", str(critiqued.episode_id), "--bad", "0.2:0.6")
         assert code == 0, error
-    recorded = {m.message.step for m in bed.recorded(episode.end_ns)
-                if m.topic == "/lfd/decision" and m.message.episode_id == episode.episode_id}
-    assert set(range(episode.steps)) <= recorded
     print(f"\nforgotten after {(link.up_monotonic_ns - link.down_monotonic_ns) / 1e9:.1f} s down; odometry "
           f"back on the workstation {rediscovered:.2f} s after the link came up, a complete episode "
           f"{complete:.1f} s after")
