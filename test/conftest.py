@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import fcntl
 import os
+import signal
 import tempfile
 from collections.abc import Iterator
 from pathlib import Path
@@ -34,6 +35,16 @@ os.environ["ROS_DOMAIN_ID"] = str(_domain_id)
 os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
 os.environ.setdefault("ROS_LOG_DIR", tempfile.mkdtemp(prefix="lfd-ros-log-"))
 os.environ.setdefault("RCUTILS_COLORIZED_OUTPUT", "0")
+
+
+def _interrupt(signum: int, frame: object) -> None:
+    raise KeyboardInterrupt(f"signal {signum}")
+
+
+# A session ended by SIGTERM (a CI timeout, `kill`) cleans up as on Ctrl-C: pytest's teardown
+# stops the nodes and removes the two-host tests' namespaces; by default Python would exit at
+# once and leave them behind.
+signal.signal(signal.SIGTERM, _interrupt)
 
 REPO = Path(__file__).resolve().parents[1]
 CONFIG = REPO / "config"
