@@ -52,9 +52,11 @@ EPISODES = (6, 14, 11, 17, 12, 9, 16, 20)  # I_critiq conditions of 1-3 s execut
 
 class Graph:
     """Simulator and learner on the robot, the critic on the workstation (or the robot, for
-    one host); a node of the bench on each host; recorders started as needed."""
+    one host); a node of the bench on each host, the workstation's keeping only the topics
+    of workstation_keeps (HostNode); recorders started as needed."""
 
-    def __init__(self, hosts: TwoHosts, directory: Path, one_host: bool, control_rate: float) -> None:
+    def __init__(self, hosts: TwoHosts, directory: Path, one_host: bool, control_rate: float,
+                 workstation_keeps: tuple[str, ...] = ("episodes",)) -> None:
         self.hosts, self.directory = hosts, directory
         self.rate = {"control_rate": control_rate}
         memory_file = directory / "memory.npz"
@@ -68,7 +70,7 @@ class Graph:
         start_node(hosts, "critic", [PARAMETERS], {"critique_log": str(directory / "critiques.jsonl")},
                    host=self.critic_host)
         self.robot: HostNode = hosts.robot.probe("robot_probe")
-        self.workstation: HostNode = hosts.workstation.probe("workstation_probe")
+        self.workstation: HostNode = hosts.workstation.probe("workstation_probe", workstation_keeps)
         self.caller = self.robot if one_host else self.workstation
         expected = {topic: (publishers, subscribers - {"recorder"})
                     for topic, (publishers, subscribers) in SPLIT_ENDPOINTS.items()}
@@ -130,8 +132,9 @@ def recorder_loss(directory: Path, control_rate: float, episodes: int, repeats: 
             with graph.recorder(f"bag_{control_rate:g}_{repeat}") as bag:
                 ends = [graph.drive(EPISODES[(repeat * episodes + i) % len(EPISODES)])
                         for i in range(episodes)]
-                for end in ends:
-                    graph.robot.end_of(end.episode_id, TIMEOUT)
+                for end in ends:  # the robot's node has taken in all they sent
+                    if graph.robot.end_of(end.episode_id, TIMEOUT) is None:
+                        raise RuntimeError(f"episode {end.episode_id} did not end on the robot")
                 sent = sent_by_robot(graph.robot, ends)
                 time.sleep(1.0)  # for the last messages to cross
             recorded = {topic: Counter() for topic in sent}
@@ -150,7 +153,7 @@ def rediscovery(directory: Path, discovery: str, partition: float, repeats: int)
     """Median s from link up to the workstation's first odometry after it."""
     seconds = []
     with two_hosts(domain_id(), directory, discovery) as hosts:
-        graph = Graph(hosts, directory, False, 25.0)
+        graph = Graph(hosts, directory, False, 25.0, ("episodes", "odometry"))
         graph.drive(EPISODES[0])  # the simulator publishes odometry from its first episode on
         for _ in range(repeats):
             with hosts.partition() as link:

@@ -57,6 +57,7 @@ _MS_BIND, _MS_REC, _MS_SLAVE = 0x1000, 0x4000, 0x80000
 _MNT_DETACH = 2
 SUBNET = "10.215.0"  # private to the two namespaces: no other network can see it
 STOP_TIMEOUT = 5.0  # s for a process to end after SIGINT
+KEPT = ("episodes", "revisions", "commands", "odometry", "balls", "decisions")  # HostNode's topics
 
 
 class HostsError(RuntimeError):
@@ -132,12 +133,13 @@ class Host:
         return subprocess.run(command, env=self.env(), capture_output=True, text=True,
                               timeout=timeout, stdin=subprocess.DEVNULL)
 
-    def probe(self, name: str) -> HostNode:
-        """A node of the caller's on this host (HostNode), in a process of its own there."""
+    def probe(self, name: str, kept: Iterable[str] = KEPT) -> HostNode:
+        """A node of the caller's on this host (HostNode, keeping the topics of kept), in a
+        process of its own there."""
         manager = _ProbeManager(ctx=multiprocessing.get_context("spawn"))
         manager.start(_enter_host, (self.namespace, self.shm, self.environment))
         try:
-            probe = manager.HostNode(name)  # type: ignore[attr-defined]
+            probe = manager.HostNode(name, tuple(kept))  # type: ignore[attr-defined]
         except BaseException:
             manager.shutdown()
             raise
@@ -334,11 +336,14 @@ class HostNode:
     it keeps what it receives of the graph's topics there (reliably, all of it) and calls the
     graph's services; everything it returns is plain values, across processes.
 
-    Topics kept: lfd/episode, lfd/memory (revisions), cmd_vel (TwistStamped), odom, ball,
-    lfd/decision, each with the monotonic time it arrived.
+    Topics kept (those of kept, by the name of what seen() returns): lfd/episode (episodes),
+    lfd/memory (revisions), cmd_vel (TwistStamped: commands), odom (odometry), ball (balls),
+    lfd/decision (decisions), each with the monotonic time it arrived. (A Python node takes in a
+    few thousand messages a second on a quiet machine: at 250 Hz a node that keeps them all
+    falls behind on a loaded one, and hears an episode's END late.)
     """
 
-    def __init__(self, name: str) -> None:
+    def __init__(self, name: str, kept: Iterable[str] = KEPT) -> None:
         import rclpy
         from geometry_msgs.msg import PoseStamped, TwistStamped
         from lfd_learner.messages import to_ns
@@ -371,20 +376,23 @@ class HostNode:
                     into.append(seen)
             return callback
 
-        subscribe = self.node.create_subscription
-        subscribe(EpisodeEvent, "lfd/episode", keep(self.episodes, lambda m, t: EpisodeSeen(
-            m.event, m.episode_id, m.phase, m.outcome, m.steps, to_ns(m.start_stamp),
-            to_ns(m.end_stamp), t)), EVENT_QOS)
-        subscribe(MemoryStatus, "lfd/memory", keep(self.revisions, lambda m, t: (m.revision, t)),
-                  STATUS_QOS)
-        subscribe(TwistStamped, "cmd_vel", keep(self.commands, lambda m, t: CommandSeen(
-            to_ns(m.header.stamp), m.twist.linear.x, m.twist.angular.z, t)), every)
-        subscribe(Odometry, "odom", keep(self.odometry, lambda m, t: StampSeen(
-            to_ns(m.header.stamp), t)), every)
-        subscribe(PoseStamped, "ball", keep(self.balls, lambda m, t: StampSeen(
-            to_ns(m.header.stamp), t)), every)
-        subscribe(Decision, "lfd/decision", keep(self.decisions, lambda m, t: DecisionSeen(
-            m.episode_id, m.step, to_ns(m.header.stamp), tuple(m.datapoint), t)), every)
+        topics = {
+            "episodes": (EpisodeEvent, "lfd/episode", EVENT_QOS, lambda m, t: EpisodeSeen(
+                m.event, m.episode_id, m.phase, m.outcome, m.steps, to_ns(m.start_stamp),
+                to_ns(m.end_stamp), t)),
+            "revisions": (MemoryStatus, "lfd/memory", STATUS_QOS, lambda m, t: (m.revision, t)),
+            "commands": (TwistStamped, "cmd_vel", every, lambda m, t: CommandSeen(
+                to_ns(m.header.stamp), m.twist.linear.x, m.twist.angular.z, t)),
+            "odometry": (Odometry, "odom", every, lambda m, t: StampSeen(to_ns(m.header.stamp), t)),
+            "balls": (PoseStamped, "ball", every, lambda m, t: StampSeen(to_ns(m.header.stamp), t)),
+            "decisions": (Decision, "lfd/decision", every, lambda m, t: DecisionSeen(
+                m.episode_id, m.step, to_ns(m.header.stamp), tuple(m.datapoint), t)),
+        }
+        if unknown := set(kept) - set(topics):
+            raise ValueError(f"no such topic to keep: {sorted(unknown)}")
+        for what in kept:
+            message_type, topic, qos, convert = topics[what]
+            self.node.create_subscription(message_type, topic, keep(getattr(self, what), convert), qos)
         self.executor = SingleThreadedExecutor(context=self.context)
         self.executor.add_node(self.node)
         self._thread = threading.Thread(target=self._spin, daemon=True)
