@@ -48,6 +48,7 @@ from multiprocessing.managers import BaseManager
 from pathlib import Path
 from typing import Any, NamedTuple
 
+from lfd_experiment.errors import LfdExperimentError
 from lfd_experiment.graph import NodeProcess, executable_path, node_process, ros_arguments
 
 NETNS_DIR = Path("/run/netns")  # where `ip netns` keeps the namespaces
@@ -60,7 +61,7 @@ STOP_TIMEOUT = 5.0  # s for a process to end after SIGINT
 KEPT = ("episodes", "revisions", "commands", "odometry", "balls", "decisions")  # HostNode's topics
 
 
-class HostsError(RuntimeError):
+class HostsError(LfdExperimentError, RuntimeError):
     """The two hosts cannot be made or driven here (not root, no iproute2, no namespaces)."""
 
 
