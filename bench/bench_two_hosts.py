@@ -52,11 +52,12 @@ EPISODES = (6, 14, 11, 17, 12, 9, 16, 20)  # I_critiq conditions of 1-3 s execut
 
 class Graph:
     """Simulator and learner on the robot, the critic on the workstation (or the robot, for
-    one host); a node of the bench on each host, the workstation's keeping only the topics
-    of workstation_keeps (HostNode); recorders started as needed."""
+    one host); a node of the bench on the robot that keeps every topic, and the person's (the
+    caller) on the critic's host keeping only the topics of caller_keeps (HostNode); recorders
+    started as needed."""
 
     def __init__(self, hosts: TwoHosts, directory: Path, one_host: bool, control_rate: float,
-                 workstation_keeps: tuple[str, ...] = ("episodes",)) -> None:
+                 caller_keeps: tuple[str, ...] = ("episodes",)) -> None:
         self.hosts, self.directory = hosts, directory
         self.rate = {"control_rate": control_rate}
         memory_file = directory / "memory.npz"
@@ -70,8 +71,7 @@ class Graph:
         start_node(hosts, "critic", [PARAMETERS], {"critique_log": str(directory / "critiques.jsonl")},
                    host=self.critic_host)
         self.robot: HostNode = hosts.robot.probe("robot_probe")
-        self.workstation: HostNode = hosts.workstation.probe("workstation_probe", workstation_keeps)
-        self.caller = self.robot if one_host else self.workstation
+        self.caller: HostNode = getattr(hosts, self.critic_host).probe("caller", caller_keeps)
         expected = {topic: (publishers, subscribers - {"recorder"})
                     for topic, (publishers, subscribers) in SPLIT_ENDPOINTS.items()}
         self.caller.wait_for_endpoints(expected, TIMEOUT)
@@ -90,7 +90,7 @@ class Graph:
         """A recorder on the workstation for the block; its finished bag afterwards."""
         bag = self.directory / name
         process = start_node(self.hosts, "recorder", [PARAMETERS], {"output": str(bag)})
-        self.workstation.wait_for_endpoints(SPLIT_ENDPOINTS, TIMEOUT)
+        self.caller.wait_for_endpoints(SPLIT_ENDPOINTS, TIMEOUT)
         try:
             yield bag
         finally:
@@ -124,7 +124,9 @@ def sent_by_robot(robot: HostNode, ends: list) -> dict[str, Counter]:
 
 
 def recorder_loss(directory: Path, control_rate: float, episodes: int, repeats: int) -> dict[str, float]:
-    """Median share of the robot's messages the workstation's recorder did not record, per topic."""
+    """Median share of the robot's messages the workstation's recorder did not record, per topic;
+    and the median count of messages and rate of odometry the robot reached (messages,
+    odometry_hz: a loaded machine falls short of 250 Hz)."""
     losses: dict[str, list[float]] = {}
     with two_hosts(domain_id(), directory) as hosts:
         graph = Graph(hosts, directory, False, control_rate)
@@ -136,6 +138,7 @@ def recorder_loss(directory: Path, control_rate: float, episodes: int, repeats: 
                     if graph.robot.end_of(end.episode_id, TIMEOUT) is None:
                         raise RuntimeError(f"episode {end.episode_id} did not end on the robot")
                 sent = sent_by_robot(graph.robot, ends)
+                seconds = (ends[-1].end_ns - ends[0].start_ns) / 1e9
                 time.sleep(1.0)  # for the last messages to cross
             recorded = {topic: Counter() for topic in sent}
             for m in read_messages(bag, list(sent)):
@@ -146,6 +149,7 @@ def recorder_loss(directory: Path, control_rate: float, episodes: int, repeats: 
                 missing = sum((counts - recorded[topic]).values())
                 losses.setdefault(topic, []).append(missing / max(1, sum(counts.values())))
             losses.setdefault("messages", []).append(sum(sum(c.values()) for c in sent.values()))
+            losses.setdefault("odometry_hz", []).append(sum(sent["/odom"].values()) / seconds)
     return {topic: statistics.median(values) for topic, values in losses.items()}
 
 
@@ -160,7 +164,7 @@ def rediscovery(directory: Path, discovery: str, partition: float, repeats: int)
                 time.sleep(partition)
             (link,) = link
             deadline = time.monotonic() + TIMEOUT
-            while not (after := [s.received_ns for s in graph.workstation.seen("odometry")
+            while not (after := [s.received_ns for s in graph.caller.seen("odometry")
                                  if s.received_ns > link.up_monotonic_ns]):
                 if time.monotonic() > deadline:
                     raise RuntimeError(f"no odometry {TIMEOUT} s after the link came up")
@@ -195,8 +199,9 @@ def main() -> None:
         for rate in (25.0, 250.0):
             loss = recorder_loss(root / f"rate_{rate:g}", rate, args.episodes, args.repeats)
             shares = ", ".join(f"{topic} {100 * share:.2f} %" for topic, share in loss.items()
-                               if topic != "messages")
-            print(f"   {rate:g} Hz ({loss['messages']:.0f} messages): {shares}")
+                               if topic not in ("messages", "odometry_hz"))
+            print(f"   {rate:g} Hz ({loss['messages']:.0f} messages, odometry at "
+                  f"{loss['odometry_hz']:.0f} Hz reached): {shares}")
 
         print(f"3. from link up to odometry on the workstation, median of {args.repeats}:")
         for discovery in ("static_peers", "subnet"):
