@@ -123,9 +123,9 @@ def ros_run(runs: Path, name: str, conditions: int,
     samples: list[Sample] = []
     pids: dict[str, int] = {}
     while process.poll() is None:
-        if len(pids) < len(PROCESSES) - 1:
-            pids.update(children(process.pid))
         pids["experiment"] = process.pid
+        if len(pids) < len(PROCESSES):  # until every node's process has started
+            pids.update(children(process.pid))
         sample = Sample(lines(directory / "episodes.jsonl"))
         for node, pid in pids.items():
             seconds = cpu_seconds(pid)
