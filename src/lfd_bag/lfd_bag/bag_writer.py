@@ -403,8 +403,10 @@ def reindex(path: Path) -> dict[str, Any]:
     return metadata
 
 
-class _Dumper(yaml.SafeDumper):
-    """Writes repeated values out instead of as YAML aliases, as yaml-cpp does."""
+class _Dumper(yaml.CSafeDumper):
+    """Writes repeated values out instead of as YAML aliases, as yaml-cpp does. On libyaml (in
+    PyYAML's wheels): a flush's metadata.yaml took 19 CPU ms in pure Python, 3.5 ms with it (the
+    same text), every flush_period of a recording."""
 
     def ignore_aliases(self, data: Any) -> bool:
         return True
