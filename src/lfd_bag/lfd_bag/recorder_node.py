@@ -12,9 +12,11 @@ Parameters:
     discovery_period (double): Seconds between looks for new topics (default 0.2).
     flush_period (double): Seconds between flushes to disk (default 0.5): what a SIGKILL loses;
         metadata.yaml is refreshed at each (``offline reindex`` rebuilds it after a kill).
-        Both periods are of steady (wall) time, also on sim time.
-    queue_depth (int): Subscription queue depth, KEEP_LAST (default 1000). A queue found full
-        is logged: messages may have been lost.
+    take_period (double): Seconds between takes of the waiting messages (default 0.005).
+        These periods are of steady (wall) time, also on sim time.
+    queue_depth (int): Subscription queue depth, KEEP_LAST (default 1000): at most this many
+        messages of a topic wait between two takes. A queue found full is logged: messages may
+        have been lost.
     compression (string): MCAP chunk compression, ``none`` (default) or ``zstd``.
     chunk_size (int): Message bytes per MCAP chunk (default rosbag2's, 768 KiB).
 
@@ -22,8 +24,18 @@ A topic is subscribed once it has a publisher, as rosbag2 does it: reliable if e
 offers reliable, transient local if every publisher offers it, otherwise best effort and
 volatile. The publishers' offered QoS profiles and type hash go into the bag.
 
+The recorded topics' subscriptions are taken by the node itself (lfd_learner/inbox.py), not by an
+executor: once a message waits it takes every waiting message of every topic, topic by topic,
+at most once per take_period; an executor woke the node and ran a callback for each message,
+which cost several times the writing (bench/bench_experiment.py). Timers and parameter services
+are served between takes. A take that finds a whole queue's worth waiting has found the queue
+full, the recorder behind (a KEEP_LAST queue drops its oldest message then, and neither DDS nor
+rclpy says so; Fast DDS raises no message-lost event for it): that is counted and logged, as
+messages may have been lost.
+
 Times: ``log_time`` is the node's clock when the recorder takes the message (sim time with
-use_sim_time, like rosbag2, which then waits for /clock to start as this node does). Without
+use_sim_time, like rosbag2, which then waits for /clock to start as this node does: the newest
+/clock, which each take takes first, so the messages of one take share their log time). Without
 sim time rosbag2 takes the middleware's reception time instead; the take time differs from it
 by the queueing delay only, and keeps log times in file order, which readers of a killed
 recorder's (unindexed) bag need. ``publish_time`` is the publisher's source timestamp.
@@ -38,74 +50,45 @@ from pathlib import Path
 from typing import Any
 
 import rclpy
+from lfd_learner.inbox import Inbox
+from lfd_learner.messages import stamp_from_cdr, to_ns
 from lfd_learner.nodes import STARTUP_ERRORS, exit_with_error
 from lfd_learner.parameters import declare, path_parameter
 from rclpy.clock import Clock, ClockType
 from rclpy.exceptions import InvalidTopicNameException
-from rclpy.executors import ExternalShutdownException
+from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
 from rclpy.node import Node
 from rclpy.parameter import Parameter
-from rclpy.subscription import Subscription
+from rclpy.qos import QoSProfile, ReliabilityPolicy
+from rclpy.serialization import deserialize_message
 from rclpy.topic_endpoint_info import TopicEndpointInfo
 from rclpy.topic_or_service_is_hidden import topic_or_service_is_hidden
+from rosgraph_msgs.msg import Clock as ClockMsg
 
 from lfd_bag.bag_reader import BagReadError, message_type
 from lfd_bag.bag_writer import DEFAULT_CHUNK_SIZE, BagError, BagWriter, Compression
 from lfd_bag.qos import bag_profile, subscription_qos
 from lfd_bag.schema import SchemaError, type_hash
 
+# s to wait for a message before serving the node's timers and services again (discovery, flushes,
+# parameters) when nothing comes
+_IDLE_WAIT = 0.05
+CLOCK_QOS = QoSProfile(depth=1, reliability=ReliabilityPolicy.BEST_EFFORT)  # as rclpy's TimeSource
+
 
 class _TopicRecorder:
-    """The callback of one topic's subscription: writes each message it takes to the bag.
+    """The handler of one topic's messages: writes each to the bag."""
 
-    The executor hands over one message per wake-up, which alone drops messages above about
-    2 kHz; so each callback also takes what else is queued (at most one queue's worth, to let
-    the other topics have their turn).
-
-    A subscription's queue (KEEP_LAST, depth) drops its oldest message when a new one arrives
-    while it is full, and neither DDS nor rclpy says so (Fast DDS raises no message-lost event
-    for it). A callback that finds a whole queue's worth waiting has found the queue full, the
-    recorder behind: that is counted in `full` and logged, as messages may have been lost.
-    """
-
-    def __init__(
-        self,
-        node: Node,
-        now_ns: Callable[[], int],
-        writer: BagWriter,
-        topic: str,
-        msg_type: type,
-        depth: int,
-    ) -> None:
-        self._logger = node.get_logger()
-        self._now_ns = now_ns
+    def __init__(self, log_time: Callable[[], int], writer: BagWriter, topic: str) -> None:
+        self._log_time = log_time
         self._writer = writer
-        self._topic = topic
-        self._msg_type = msg_type
-        self._depth = depth
-        self.full = 0
-        self.subscription: Subscription | None = None
+        self.topic = topic
+        self.full = 0  # takes that found its queue full
 
     def __call__(self, data: bytes, info: dict[str, Any]) -> None:
-        self._write(data, info)
-        assert self.subscription is not None
-        with self.subscription.handle:
-            for _ in range(self._depth - 1):
-                taken = self.subscription.handle.take_message(self._msg_type, True)
-                if taken is None:
-                    return
-                self._write(*taken)
-        self.full += 1
-        self._logger.error(
-            f"{self._topic}: its queue (queue_depth {self._depth}) was full: the recorder fell "
-            "behind and may have lost messages",
-            throttle_duration_sec=5.0,
-        )
-
-    def _write(self, data: bytes, info: dict[str, Any]) -> None:
-        log_time = self._now_ns()
-        self._writer.write(self._topic, data, log_time, info["source_timestamp"] or log_time)
+        log_time = self._log_time()
+        self._writer.write(self.topic, data, log_time, info["source_timestamp"] or log_time)
 
 
 class Recorder(Node):
@@ -134,15 +117,24 @@ class Recorder(Node):
                               choices=tuple(Compression))
         chunk_size = declare(self, "chunk_size", DEFAULT_CHUNK_SIZE, "message bytes per MCAP chunk",
                              at_least=1)
+        self._take_period = declare(self, "take_period", 0.005, "s between takes of the waiting "
+                                    "messages", above=0.0)
         self._use_sim_time = self.get_parameter("use_sim_time").value
-        # The node's clock. Without sim time that is the system clock, which time.time_ns reads
-        # in well under a microsecond; rclpy's Clock.now() takes about 13 us per message.
-        self._now_ns = (
-            (lambda: self.get_clock().now().nanoseconds) if self._use_sim_time else time.time_ns
-        )
+        # The log time: the node's clock when a message is taken. Without sim time that is the
+        # system clock, which time.time_ns reads in well under a microsecond (rclpy's
+        # Clock.now() takes about 13 us); on sim time, the newest /clock, taken before the
+        # messages at every take (module docstring): the executor would serve the node's own
+        # clock only between takes, after the messages.
+        self._inbox = Inbox(self)
+        self._sim_ns = 0
+        if self._use_sim_time:
+            self._inbox.subscribe(ClockMsg, "/clock", CLOCK_QOS, self._on_clock)
+        self._log_time = (lambda: self._sim_ns) if self._use_sim_time else time.time_ns
+        self._taken_ns = 0  # steady time of the last take
 
         self._writer = BagWriter(output, compression=compression, chunk_size=chunk_size)
         self._recorded: dict[str, _TopicRecorder] = {}
+        self._handlers: dict[int, _TopicRecorder] = {}  # by inbox subscription
         self._skipped: set[str] = set()
         # On the steady clock, not the node's: on sim time a clock that stands still (lockstep
         # between episodes, a paused or finished simulation) would stop discovery and flushes.
@@ -155,6 +147,31 @@ class Recorder(Node):
             self.create_timer(missing_warning, self._warn_missing, clock=steady)
         wanted = ", ".join(sorted(self._wanted)) if self._wanted else "all topics"
         self.get_logger().info(f"recording {wanted} to {self._writer.path}")
+
+    def record(self, timeout: float) -> None:
+        """Write the messages waiting, once one has come within timeout s; at most once per
+        take_period, so that one wake-up takes many (module docstring)."""
+        if not self._inbox.wait(timeout):
+            return
+        time.sleep(max(0.0, self._taken_ns + self._take_period * 1e9 - time.monotonic_ns()) / 1e9)
+        self._taken_ns = time.monotonic_ns()
+        for index, count in self._inbox.take().items():
+            handler = self._handlers.get(index)
+            if handler is not None and count >= self._depth:
+                handler.full += 1
+                self.get_logger().error(
+                    f"{handler.topic}: its queue (queue_depth {self._depth}) was full: the recorder "
+                    "fell behind and may have lost messages",
+                    throttle_duration_sec=5.0,
+                )
+
+    def _on_clock(self, data: bytes, _: dict[str, Any]) -> None:
+        stamp_ns = stamp_from_cdr(data)
+        self._sim_ns = stamp_ns if stamp_ns is not None else to_ns(deserialize_message(data, ClockMsg).clock)
+
+    def destroy_node(self) -> None:
+        self._inbox.destroy()
+        super().destroy_node()
 
     def close(self) -> None:
         """Finish the bag (summary, indexes, final metadata.yaml), once the node is destroyed."""
@@ -219,12 +236,10 @@ class Recorder(Node):
         self._writer.add_topic(
             topic, type_name, [bag_profile(p.qos_profile) for p in publishers], topic_hash
         )
-        callback = _TopicRecorder(self, self._now_ns, self._writer, topic, msg_type, self._depth)
+        handler = _TopicRecorder(self._log_time, self._writer, topic)
         qos = subscription_qos(publishers, self._depth)
-        # rclpy types a callback as taking messages; a raw subscription's takes bytes.
-        callback.subscription = self.create_subscription(msg_type, topic, callback, qos,  # type: ignore[arg-type]
-                                                         raw=True)
-        self._recorded[topic] = callback
+        self._handlers[self._inbox.subscribe(msg_type, topic, qos, handler)] = handler
+        self._recorded[topic] = handler
         self.get_logger().info(
             f"recording {topic} ({type_name}, {qos.reliability.name}, {qos.durability.name})"
         )
@@ -243,16 +258,20 @@ def main(args: list[str] | None = None) -> None:
         recorder = Recorder()
     except (BagError, *STARTUP_ERRORS) as error:
         exit_with_error(error)
+    executor = SingleThreadedExecutor()
+    executor.add_node(recorder)
     try:
-        rclpy.spin(recorder)
+        while rclpy.ok():
+            executor.spin_once(timeout_sec=0)  # timers, parameter services, the node's clock
+            recorder.record(timeout=_IDLE_WAIT)
     except ExternalShutdownException:
         pass
     except _rclpy.RCLError:
-        # A shutdown between rclpy.spin's check of the context and the executor's wait set ends
-        # in this error instead.
+        # A shutdown between the check of the context and a wait set's wait ends in this error.
         if recorder.context.ok():
             raise
     finally:
+        executor.shutdown()
         recorder.destroy_node()  # no more messages, and no log to /rosout after a shutdown
         recorder.close()
         rclpy.try_shutdown()

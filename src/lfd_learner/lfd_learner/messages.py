@@ -69,6 +69,16 @@ def _cdr_header(data: bytes) -> tuple[str, int, str, int] | None:
     return order, sec * 1_000_000_000 + nanosec, frame_id, offset
 
 
+def stamp_from_cdr(data: bytes) -> int | None:
+    """The stamp (ns) of a serialized message that begins with one (a std_msgs/Header's, a
+    rosgraph_msgs/Clock), read alone (None: not plain CDR)."""
+    order = _CDR_BYTE_ORDER.get(bytes(data[:2]))
+    if order is None:
+        return None
+    sec, nanosec = struct.unpack_from(order + "iI", data, _PAYLOAD)
+    return sec * 1_000_000_000 + nanosec
+
+
 def _cdr_array(data: bytes, order: str, offset: int, code: str, count: int) -> tuple[tuple, int]:
     """count values of struct code ("I" uint32, "d" float64) at offset, and the offset after them."""
     size = struct.calcsize(code)
