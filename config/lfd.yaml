@@ -139,6 +139,10 @@ critic:
     # messages per topic is held while the critic is busy. Fast DDS keeps at most 5000 samples
     # per reader by default, so a deeper queue buys nothing.
     queue_depth: 5000
+    # s of wall time between takes of the odom, ball and decision messages waiting: one
+    # wake-up takes a batch instead of one message (a take before each answer keeps answers
+    # current); the queues above hold seconds of a lockstep run.
+    take_period: 0.005
     # The learner's service that applies per-step labels to its memory (paper Eq. 3).
     learner_service: /learner/apply_critique
     # Seconds to wait for the learner (its service to appear and its answer); a critique it did

@@ -35,6 +35,12 @@ deliver the answer; so the learner client lives on a node of its own, spun by a
 SingleThreadedExecutor in a thread of its own, and the critique callback blocks on that answer
 (within learner_timeout) while that thread receives it. Other callbacks wait meanwhile; the
 deep queues hold their messages.
+
+The per-step messages (odom, ball, lfd/decision) are not the executor's: the node takes them
+from its inbox (lfd_learner/inbox.py) in batches, every take_period s of wall time between the
+executor's callbacks, and before answering get_episode or critique, so that an answer counts
+everything that came before the request. A wake-up of the executor per message cost the node
+more than it did with the message (bench/bench_experiment.py).
 """
 
 from __future__ import annotations
@@ -45,6 +51,7 @@ import time
 from datetime import UTC, datetime
 
 from geometry_msgs.msg import PoseStamped
+from lfd_learner.inbox import Inbox
 from lfd_learner.learner import NOT_ENDED
 from lfd_learner.messages import to_time
 from lfd_learner.nodes import EVENT_QOS, spin
@@ -161,13 +168,16 @@ class CriticNode(Node):
                 self.get_logger().warning(f"not restored: {problem}")
             self.get_logger().info(f"restored {len(episodes)} episodes from {self.archive.directory}")
         self.log = CritiqueLog(path_parameter(self, "critique_log"))
+        self.take_period = declare(self, "take_period", 0.005, "s of wall time between takes "
+                                   "of the odom, ball and lfd/decision messages waiting", above=0.0)
         inputs = QoSProfile(depth=depth, reliability=ReliabilityPolicy.RELIABLE)
         self.create_subscription(EpisodeEvent, "lfd/episode", self._on_episode, EVENT_QOS)
-        # Raw: the per-step messages are read from their bytes (lfd_learner.messages), several
-        # times faster than rclpy builds the messages.
-        self.create_subscription(Odometry, "odom", self._on_odometry, inputs, raw=True)
-        self.create_subscription(PoseStamped, "ball", self._on_ball, inputs, raw=True)
-        self.create_subscription(Decision, "lfd/decision", self._on_decision, inputs, raw=True)
+        # The per-step messages are taken in batches (module docstring), and read from their
+        # bytes (lfd_learner.messages), several times faster than rclpy builds the messages.
+        self.inbox = Inbox(self)
+        self.inbox.subscribe(Odometry, "odom", inputs, self._on_odometry)
+        self.inbox.subscribe(PoseStamped, "ball", inputs, self._on_ball)
+        self.inbox.subscribe(Decision, "lfd/decision", inputs, self._on_decision)
         self.critique_publisher = self.create_publisher(CritiqueMsg, "lfd/critique", EVENT_QOS)
         self.create_service(ListEpisodes, "~/list_episodes", self._on_list_episodes)
         self.create_service(GetEpisode, "~/get_episode", self._on_get_episode)
@@ -186,6 +196,7 @@ class CriticNode(Node):
 
     def destroy_node(self) -> None:
         self.learner.close()
+        self.inbox.destroy()
         super().destroy_node()
 
     # Topics -------------------------------------------------------------------------------
@@ -198,17 +209,21 @@ class CriticNode(Node):
             self.store.end(info)
         self._archive_completed()
 
-    def _on_odometry(self, data: bytes) -> None:
+    def take(self) -> bool:
+        """Take the per-step messages waiting (nodes.TakesInBatches); whether there were any."""
+        if not self.inbox.take():
+            return False
+        self._archive_completed()
+        return True
+
+    def _on_odometry(self, data: bytes, _: dict) -> None:
         self.store.add_odometry(odometry_from_data(data))
-        self._archive_completed()
 
-    def _on_ball(self, data: bytes) -> None:
+    def _on_ball(self, data: bytes, _: dict) -> None:
         self.store.add_ball(ball_from_data(data))
-        self._archive_completed()
 
-    def _on_decision(self, data: bytes) -> None:
+    def _on_decision(self, data: bytes, _: dict) -> None:
         self.store.add_decision(*decision_from_data(data))
-        self._archive_completed()
 
     def _archive_completed(self) -> None:
         for episode_id in self.store.completed():
@@ -234,6 +249,7 @@ class CriticNode(Node):
 
     def _on_get_episode(self, request: GetEpisode.Request,
                         response: GetEpisode.Response) -> GetEpisode.Response:
+        self.take()  # what came before the request
         episode_id = request.episode_id
         try:
             record = self.store.record(episode_id)
@@ -250,6 +266,7 @@ class CriticNode(Node):
         return response
 
     def _on_critique(self, request: Critique.Request, response: Critique.Response) -> Critique.Response:
+        self.take()
         episode_id = request.episode_id
         try:
             ranges = [range_from_msg(r) for r in request.ranges]

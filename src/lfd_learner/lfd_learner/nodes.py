@@ -28,9 +28,10 @@ partition, when its caller has given up) takes request_qos, with a lifespan.
 from __future__ import annotations
 
 import sys
+import time
 from collections.abc import Callable
 from pathlib import Path
-from typing import NoReturn
+from typing import NoReturn, Protocol, runtime_checkable
 
 import rclpy
 from rclpy.duration import Duration
@@ -56,9 +57,21 @@ VIEW_QOS = QoSProfile(depth=10, reliability=ReliabilityPolicy.BEST_EFFORT)
 REPLAY_CLOCK_QOS = QoSProfile(depth=1, reliability=ReliabilityPolicy.BEST_EFFORT)
 
 
+_IDLE_TAKE_PERIOD = 0.1  # s: an inbox's queues hold far more than this of a lockstep run
+
 # What a node refuses to start on: bad parameters, ROS arguments (RCLError from rclpy.init),
 # names or files (a memory file that is not one, a missing initial-conditions file).
 STARTUP_ERRORS = (ValueError, OSError, ParameterException, NameValidationException, _rclpy.RCLError)
+
+
+@runtime_checkable
+class TakesInBatches(Protocol):
+    """A node that takes messages of its own in batches (an Inbox, lfd_learner/inbox.py)."""
+
+    take_period: float  # s between takes while messages come
+
+    def take(self) -> bool:
+        """Take the messages waiting; whether there were any."""
 
 
 def exit_with_error(error: Exception) -> NoReturn:
@@ -82,7 +95,9 @@ def spin(node_factory: Callable[[], Node], args: list[str] | None = None,
 
     The events executor halves the per-step cost of the lockstep graph (bench/); in rclpy 7.1
     it completes no client futures, so a node that awaits its calls' answers in callbacks
-    takes rclpy's SingleThreadedExecutor (executor_type)."""
+    takes rclpy's SingleThreadedExecutor (executor_type). A node that takes messages in
+    batches (TakesInBatches) takes them every take_period between the executor's callbacks, or
+    after _IDLE_TAKE_PERIOD when the last take found none."""
     try:
         rclpy.init(args=args)
         node = node_factory()
@@ -96,8 +111,15 @@ def spin(node_factory: Callable[[], Node], args: list[str] | None = None,
         # does not.
         executor = executor_type()
         executor.add_node(node)
+        batches = isinstance(node, TakesInBatches)
+        due = time.monotonic()
         while rclpy.ok():
-            executor.spin_once(timeout_sec=0.1)
+            if not batches:
+                executor.spin_once(timeout_sec=0.1)
+                continue
+            executor.spin_once(timeout_sec=max(0.0, due - time.monotonic()))
+            if time.monotonic() >= due:
+                due = time.monotonic() + (node.take_period if node.take() else _IDLE_TAKE_PERIOD)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     finally:
