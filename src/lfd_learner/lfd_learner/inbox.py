@@ -62,11 +62,12 @@ class Inbox:
         if not self._subscriptions:
             time.sleep(timeout)
             return False
+        context = self._node.context.handle
+        assert context is not None  # a node's context is initialised
         with contextlib.ExitStack() as handles:
-            handles.enter_context(self._node.context.handle)
+            handles.enter_context(context)
             if self._wait_set is None:
-                self._wait_set = _rclpy.WaitSet(len(self._subscriptions), 0, 0, 0, 0, 0,
-                                                self._node.context.handle)
+                self._wait_set = _rclpy.WaitSet(len(self._subscriptions), 0, 0, 0, 0, 0, context)
             self._wait_set.clear_entities()
             for subscription in self._subscriptions:
                 handles.enter_context(subscription.handle)

@@ -111,15 +111,15 @@ def spin(node_factory: Callable[[], Node], args: list[str] | None = None,
         # does not.
         executor = executor_type()
         executor.add_node(node)
-        batches = isinstance(node, TakesInBatches)
+        batched = node if isinstance(node, TakesInBatches) else None
         due = time.monotonic()
         while rclpy.ok():
-            if not batches:
+            if batched is None:
                 executor.spin_once(timeout_sec=0.1)
                 continue
             executor.spin_once(timeout_sec=max(0.0, due - time.monotonic()))
             if time.monotonic() >= due:
-                due = time.monotonic() + (node.take_period if node.take() else _IDLE_TAKE_PERIOD)
+                due = time.monotonic() + (batched.take_period if batched.take() else _IDLE_TAKE_PERIOD)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     finally:
