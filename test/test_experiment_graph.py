@@ -25,7 +25,9 @@ def experiment(*arguments: str) -> list[str]:
 
 
 def run(tmp_path: Path, mode: str, name: str) -> Path:
-    result = subprocess.run(experiment("run", "--runs", str(tmp_path), "--mode", mode, "--name", name,
+    """A run into tmp_path, given relative to the working directory as a user gives `runs`."""
+    result = subprocess.run(experiment("run", "--runs", os.path.relpath(tmp_path, REPO), "--mode", mode,
+                                       "--name", name,
                                        "--conditions", str(CONDITIONS)),
                             cwd=REPO, capture_output=True, text=True, timeout=600)
     assert result.returncode == 0, result.stdout + result.stderr

@@ -70,7 +70,9 @@ def condition_sets(spec: RunSpec, world: WorldConfig, directory: Path) -> dict[s
 
 
 def run_parameters(spec: RunSpec, directory: Path) -> Path:
-    """The run's parameter file: the configuration's, with the run's files, lockstep and sim time."""
+    """The run's parameter file: the configuration's, with the run's files (absolute: a relative
+    path in a parameter file is taken relative to the file), lockstep and sim time."""
+    directory = directory.resolve()
     path = directory / "parameters.yaml"
     sim_time: dict[str, Any] = {"use_sim_time": True}
     overrides: dict[str, dict[str, Any]] = {
