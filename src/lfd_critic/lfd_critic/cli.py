@@ -184,6 +184,12 @@ def operator(text: str) -> Advice:
 def auto(critic: CriticClient, args: argparse.Namespace) -> None:
     world = world_config(args.parameters)
     config = AutoCriticConfig.from_parameters(node_parameters(args.parameters, "auto_critic"))
+    if config.operators:
+        # Choosing an operator needs a prediction of the repeat with the learner's memory
+        # (lfd_experiment/prediction.py), which this tool does not run: the rules' verdict alone.
+        print(f"judging without advice operators ({', '.join(config.operators)}): teach auto "
+              "does not predict repeats")
+        config = replace(config, operators=())
     record = record_from_response(get_episode(critic, args.episode_id))
     assessment = AutoCritic(config, world).assess(record)
     if assessment.satisfied:
