@@ -68,7 +68,8 @@ class Graph:
                                                       "initial_conditions": str(CONDITIONS)})
         start_node(hosts, "learner", [PARAMETERS], {"memory_file": str(memory_file), "stamped_cmd": True,
                                                     **self.rate})
-        start_node(hosts, "critic", [PARAMETERS], {"critique_log": str(directory / "critiques.jsonl")},
+        start_node(hosts, "critic", [PARAMETERS], {"critique_log": str(directory / "critiques.jsonl"),
+                                                  "episode_dir": str(directory / "episodes")},
                    host=self.critic_host)
         self.robot: HostNode = hosts.robot.probe("robot_probe")
         self.caller: HostNode = getattr(hosts, self.critic_host).probe("caller", caller_keeps)

@@ -17,6 +17,8 @@ from __future__ import annotations
 import contextlib
 import os
 import signal
+import subprocess
+import sys
 import time
 from collections import Counter
 from collections.abc import Iterator
@@ -98,17 +100,17 @@ class Bed:
 
     def complete_episode(self, *indices: int,
                          recorded: bool = False) -> tuple[EpisodeSeen, list[DecisionSeen]]:
-        """The first critique episode of those of indices that the critic holds completely (and,
-        if recorded, the bag too), and its decisions as the critic has them. An episode can have
-        holes: under load the learner skips a step whose inputs went stale, and a node just
-        started or discovered again can miss an episode's first messages; the critic refuses to
-        critique such an episode."""
+        """The first critique episode of those of indices of which the critic holds every state
+        and a decision of the learner for every step (and, if recorded, the bag too), and its
+        decisions as the critic has them. An episode can have holes: a node just started or
+        discovered again can miss an episode's first messages, and under load the learner skips
+        a step whose inputs went stale; the critic takes an episode with decisions missing as
+        complete once it has waited decision_wait for them."""
         why = "no episodes"
         for index in indices:
             end = self.drive(index)
-            decisions = wait_for(lambda end=end: self.workstation.critic_episode(end.episode_id, TIMEOUT)[1],
-                                 COMPLETION)
-            why = "" if decisions else self.workstation.critic_episode(end.episode_id, TIMEOUT)[0]
+            decisions = wait_for(lambda end=end: self.decisions_held(end)[1], COMPLETION)
+            why = "" if decisions else self.decisions_held(end)[0]
             if decisions and recorded:
                 steps = {m.message.step for m in self.recorded(end.end_ns)
                          if m.topic == "/lfd/decision" and m.message.episode_id == end.episode_id}
@@ -117,6 +119,13 @@ class Bed:
             if not why:
                 return end, decisions
         raise AssertionError(f"no complete episode among I_critiq {indices}: {why}")
+
+    def decisions_held(self, end: EpisodeSeen) -> tuple[str, list[DecisionSeen]]:
+        """The critic's decisions of the episode, if it holds one for every step; else why not."""
+        why, decisions = self.workstation.critic_episode(end.episode_id, TIMEOUT)
+        if not why and len(decisions) < end.steps:
+            why = f"episode {end.episode_id}: the critic holds {len(decisions)} of its {end.steps} decisions"
+        return why, decisions if not why else []
 
     def teach(self, *arguments: str) -> tuple[int, str, str]:
         result = self.hosts.workstation.run("lfd_critic", "teach", *arguments)
@@ -156,12 +165,43 @@ def bed(tmp_path_factory: pytest.TempPathFactory) -> Iterator[Bed]:
                     bed.memory_file)
         bed.start("simulator", stamped_cmd=True, initial_conditions=str(CONDITIONS))
         bed.start_learner()
-        bed.start("critic", critique_log=str(bed.log_file))
+        bed.start("critic", critique_log=str(bed.log_file), episode_dir=str(directory / "episodes"))
         bed.start("recorder", output=str(bed.bag))
         bed.start("page", world_parameters=str(PARAMETERS))
         bed.workstation.wait_for_endpoints(SPLIT_ENDPOINTS, TIMEOUT)
         bed.check_running()
         yield bed
+
+
+RUNNING_CHECK = """
+import fcntl, socket, struct, sys
+with socket.socket() as s:
+    request = struct.pack("16sH", sys.argv[1].encode(), 0)
+    flags = struct.unpack("16sH", fcntl.ioctl(s.fileno(), 0x8913, request))[1]  # SIOCGIFFLAGS
+print("running" if flags & 0x40 else "not running")  # IFF_RUNNING
+"""
+
+
+def running(hosts: TwoHosts) -> dict[str, str]:
+    """Each host's end of the link as a process on the host sees it: running or not (the flag
+    getifaddrs gives, by which Fast DDS takes an interface's address or leaves it out)."""
+    return {host.name: subprocess.run(host.command([sys.executable, "-c", RUNNING_CHECK, host.interface]),
+                                      capture_output=True, text=True, check=True).stdout.strip()
+            for host in (hosts.robot, hosts.workstation)}
+
+
+def test_the_link_runs_when_the_hosts_are_made_and_when_a_partition_ends(tmp_path: Path) -> None:
+    """A node started on a host has the host's address from the start: the kernel marks a link
+    running a while after its ends are set up, and Fast DDS leaves out the address of a link
+    not running (a workstation node started too soon had only its loopback, and the robot's
+    nodes never heard it)."""
+    if reason := unavailable():
+        unable(reason)
+    with two_hosts(int(os.environ["ROS_DOMAIN_ID"]), tmp_path) as hosts:
+        assert running(hosts) == {"robot": "running", "workstation": "running"}
+        with hosts.partition():
+            assert running(hosts)["robot"] == "not running"
+        assert running(hosts) == {"robot": "running", "workstation": "running"}
 
 
 def test_across_the_link_the_recorder_records_every_message_the_robot_sent(bed: Bed) -> None:

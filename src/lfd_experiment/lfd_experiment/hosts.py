@@ -34,6 +34,7 @@ from __future__ import annotations
 import contextlib
 import ctypes
 import dataclasses
+import json
 import multiprocessing
 import os
 import secrets
@@ -58,6 +59,7 @@ _MS_BIND, _MS_REC, _MS_SLAVE = 0x1000, 0x4000, 0x80000
 _MNT_DETACH = 2
 SUBNET = "10.215.0"  # private to the two namespaces: no other network can see it
 STOP_TIMEOUT = 5.0  # s for a process to end after SIGINT
+CARRIER_TIMEOUT = 10.0  # s for the link to be running once both ends are up
 KEPT = ("episodes", "revisions", "commands", "odometry", "balls", "decisions")  # HostNode's topics
 
 
@@ -89,10 +91,28 @@ def ros_environment(domain_id: int, peer: str, discovery: str = "static_peers") 
     raise ValueError(f"discovery must be 'static_peers' or 'subnet', got {discovery!r}")
 
 
-def _ip(*args: str) -> None:
+def _ip(*args: str) -> str:
     result = subprocess.run(["ip", *args], capture_output=True, text=True, timeout=30)
     if result.returncode != 0:
         raise HostsError(f"`ip {' '.join(args)}` failed: {result.stderr.strip()}")
+    return result.stdout
+
+
+def _wait_running(hosts: Iterable[Host]) -> None:
+    """Wait until each host's end of the link is running (operational state UP, as `ip` reads it).
+
+    The kernel marks a link running a while after both its ends are set up (its link watch
+    works deferred), and Fast DDS takes a participant's addresses from running interfaces only:
+    a node started on the workstation half a second after the hosts were made had no address
+    but its loopback, announced only that, and the robot's nodes never heard it.
+    """
+    deadline = time.monotonic() + CARRIER_TIMEOUT
+    for host in hosts:
+        while json.loads(_ip("-n", host.namespace, "-j", "link", "show", "dev", host.interface))[0][
+                "operstate"] != "UP":
+            if time.monotonic() > deadline:
+                raise HostsError(f"the link of {host.name} is not running after {CARRIER_TIMEOUT} s")
+            time.sleep(0.02)
 
 
 @dataclass
@@ -204,8 +224,11 @@ class TwoHosts:
     workstation: Host
 
     def set_link(self, up: bool) -> tuple[int, int]:
-        """Bring the robot's end of the link up or down; the monotonic and wall times after."""
+        """Bring the robot's end of the link up (once it runs again) or down; the monotonic and
+        wall times after."""
         _ip("-n", self.robot.namespace, "link", "set", self.robot.interface, "up" if up else "down")
+        if up:
+            _wait_running((self.robot, self.workstation))
         return time.monotonic_ns(), time.time_ns()
 
     @contextlib.contextmanager
@@ -256,6 +279,7 @@ def two_hosts(domain_id: int, log_dir: Path, discovery: str = "static_peers") ->
             _ip("-n", host.namespace, "address", "add", f"{host.address}/24", "dev", host.interface)
             _ip("-n", host.namespace, "link", "set", "lo", "up")
             _ip("-n", host.namespace, "link", "set", host.interface, "up")
+        _wait_running(hosts.values())
         yield TwoHosts(robot, workstation)
     finally:
         try:
