@@ -25,6 +25,14 @@
     # kilometre from where its odometry started, so such a position is broken odometry or
     # tracking (and near 1e154 the lookup's squared distances overflow). Not from the paper.
     position_limit: 1000.0
+    # s: a request to the teacher's or the learner's services (~/enable, and the learner's
+    # ~/apply_critique, ~/approve, ~/demonstrate) that arrives later than this after it was sent
+    # is dropped (its DDS lifespan). Across a network partition DDS resends a lost request when
+    # the link returns; its caller gave up on it and told the person it failed, so it must not
+    # be carried out then (a late enable would make the robot drive). At most its callers'
+    # timeouts: the critic's learner_timeout (5 s), the page's call_timeout, teach's; needs the
+    # robot's and the workstation's clocks to agree to well within it (README, "On a robot").
+    request_lifespan: 5.0
 
 simulator:
   ros__parameters:
@@ -116,12 +124,6 @@ learner:
     # at rest. Not in the paper, whose teacher the simulator started; the rule-based teacher
     # commands from its first step, so its demonstrations are unchanged.
     demonstration_from_first_command: true
-    # s: a critique request that arrives later than this after it was sent is dropped (its DDS
-    # lifespan). Across a network partition DDS resends a lost request when the link returns;
-    # the critic gave up on it after its learner_timeout and told the teacher it failed, so it
-    # must not be applied then. At most the critic's learner_timeout; needs the robot's and the
-    # workstation's clocks to agree to well within it (README, "On a robot").
-    critique_lifespan: 5.0
 
 critic:
   ros__parameters:
@@ -146,7 +148,7 @@ critic:
     # The learner's service that applies per-step labels to its memory (paper Eq. 3).
     learner_service: /learner/apply_critique
     # Seconds to wait for the learner (its service to appear and its answer); a critique it did
-    # not answer in time is refused and not logged. At least the learner's critique_lifespan.
+    # not answer in time is refused and not logged. At least the learner's request_lifespan.
     learner_timeout: 5.0
     # Every accepted critique is appended here (JSON Lines, lfd_critic/critique_log.py).
     critique_log: ~/.ros/lfd/critiques.jsonl

@@ -58,6 +58,7 @@ DT_NS = 40_000_000  # config/lfd.yaml: control_rate 25 Hz
 LEARNER_TIMEOUT = 5.0  # s, the critic's learner_timeout in config/lfd.yaml
 PARTITION = LEARNER_TIMEOUT + 2.0  # s: long enough for a critique to time out inside it
 COMPLETION = 3.0  # s for the critic to take in an episode's last messages after its END
+RESENT = 5.0  # s after the link returns: Fast DDS's reliable writers' heartbeat period is 3 s
 PAGE = "http://127.0.0.1:8080"  # the critique page, on the workstation (config/lfd.yaml)
 ROBOT_TOPICS = tuple(SPLIT_ENDPOINTS)
 
@@ -280,20 +281,24 @@ def test_a_critique_on_the_workstation_changes_the_memory_on_the_robot(bed: Bed)
 def test_a_partition_keeps_the_robot_driving_refuses_critique_cleanly_and_heals(bed: Bed) -> None:
     """The link goes down for PARTITION s during an episode, then up again.
 
-    The robot drives on (its learner is next to its inputs), at its control rate. A critique
-    sent from the critique page meanwhile fails within the critic's learner_timeout with the reason,
-    and stays unapplied when the link returns (DDS would deliver the request then: the learner's
-    critique_lifespan drops it). Afterwards, with no node restarted, the graph is whole again: the
-    same critique succeeds, once; the episode run during the partition is listed; the bag stays
+    The robot drives on (its learner is next to its inputs), at its control rate. A request to
+    disable the learner and a critique sent from the critique page meanwhile fail, the critique
+    within the critic's learner_timeout with the reason, and neither is carried out when the link
+    returns (DDS would deliver the requests then: the learner's request_lifespan drops them).
+    Afterwards, with no node restarted, the graph is whole again: the learner drives; the same
+    critique succeeds, once; the episode run during the partition is listed; the bag stays
     readable and shows the gap."""
     critiqued, _ = bed.complete_episode(6, 14, 11)
     before = load_memory(bed.memory_file)
     logged = len(read_log(bed.log_file))
     ranges = [(0.2, 0.6, 0.0)]
+    assert bed.workstation.enable("/learner", True, TIMEOUT).success  # the client, matched before
 
     episode_id = bed.start_episode(1)  # times out after 6 s: the partition falls inside it
     with bed.hosts.partition() as link:
         down = time.monotonic()
+        with pytest.raises(TimeoutError):
+            bed.workstation.enable("/learner", False, 1.0)
         status, refused, seconds = bed.workstation.http("POST", f"{PAGE}/api/critique", {
             "episode_id": critiqued.episode_id, "source": "human",
             "ranges": [{"start": a, "end": b, "g": g} for a, b, g in ranges]})
@@ -325,6 +330,11 @@ def test_a_partition_keeps_the_robot_driving_refuses_critique_cleanly_and_heals(
     assert len(read_log(bed.log_file)) == logged + 1
     code, listing, error = bed.teach("episodes", "-n", "100")
     assert code == 0 and any(line.split()[:1] == [str(episode_id)] for line in listing.splitlines()), error
+    # A request the link lost is resent at its writer's next heartbeat after the link returns.
+    time.sleep(max(0.0, RESENT - (time.monotonic_ns() - link.up_monotonic_ns) / 1e9))
+    after_partition = bed.drive(3)
+    assert [d for d in bed.robot.seen("decisions") if d.episode_id == after_partition.episode_id], \
+        "the learner was disabled when the link came back"
 
     newest = max(s.stamp_ns for s in bed.workstation.seen("odometry"))
     messages = bed.recorded(newest)  # read while the recorder writes it

@@ -484,6 +484,14 @@ class HostNode:
         response = self._call(Critique, "/critic/critique", request, timeout)
         return Answer(response.success, response.message, time.monotonic() - start)
 
+    def enable(self, node: str, enabled: bool, timeout: float) -> Answer:
+        """The node's ~/enable (a controller: /learner, /teacher), timed from call to answer."""
+        from std_srvs.srv import SetBool
+
+        start = time.monotonic()
+        response = self._call(SetBool, f"{node}/enable", SetBool.Request(data=enabled), timeout)
+        return Answer(response.success, response.message, time.monotonic() - start)
+
     def critic_episode(self, episode_id: int, timeout: float) -> tuple[str, list[DecisionSeen]]:
         """/critic/get_episode: "" and the learner's decisions as the critic holds them, or why
         it has no complete record of the episode and no decisions."""

@@ -26,6 +26,12 @@ stops driving with a command of its own in force (at the END of an episode it dr
 first tick after, whatever episode events came or did not). Commands stay within the Table 1
 limits.
 
+Requests to its services (~/enable here, the learner's own) that arrive more than
+request_lifespan s after they were sent are dropped unseen (their DDS lifespan): across a
+network partition DDS resends a lost request when the link returns, long after its caller gave
+up and told the person it failed; a late enable would make the robot drive again. The hosts'
+clocks must agree to well within it (DDS judges the age by the sender's timestamp).
+
 A person demonstrating (the learner's ~/demonstrate, attribute demonstrating) makes the node
 record instead of drive, in an episode of any phase or, not following episodes, at any time;
 it withdraws a command of its own in force as it does on leaving an episode it drove.
@@ -53,7 +59,7 @@ from lfd_learner.messages import (
     set_twist,
     to_ns,
 )
-from lfd_learner.nodes import COMMAND_QOS, EVENT_QOS, INPUT_QOS
+from lfd_learner.nodes import COMMAND_QOS, EVENT_QOS, INPUT_QOS, request_qos
 from lfd_learner.parameters import declare, declare_shared
 from lfd_learner.publishing import HeldPublisher
 from lfd_learner.serialized import ball_from_data, odometry_from_data
@@ -86,6 +92,9 @@ class ControllerNode(Node):
         self.position_limit = declare(self, "position_limit", POSITION_LIMIT, "m: positions "
                                       "farther from the odometry origin are refused as broken",
                                       above=0.0)
+        self.request_lifespan = declare(self, "request_lifespan", 5.0, "s: a request to this "
+                                        "node's services older than this on arrival is dropped "
+                                        "(at most its callers' timeouts)", above=0.0)
         self.demonstrating = False  # a person drives: record, whatever the episode's phase
 
         self.controller = Controller(None, self.limits, self.dt, position_limit=self.position_limit)
@@ -109,7 +118,8 @@ class ControllerNode(Node):
         # than rclpy builds the messages.
         self.create_subscription(Odometry, "odom", self._on_odometry, INPUT_QOS, raw=True)
         self.create_subscription(PoseStamped, "ball", self._on_ball, INPUT_QOS, raw=True)
-        self.create_service(SetBool, "~/enable", self._on_enable)
+        self.create_service(SetBool, "~/enable", self._on_enable,
+                            qos_profile=request_qos(self.request_lifespan))
         self.create_timer(self.dt, self._on_tick)
 
     # Hooks --------------------------------------------------------------------------------

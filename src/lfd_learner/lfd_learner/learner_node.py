@@ -10,14 +10,12 @@ Besides what every ControllerNode does (controller_node.py):
     serves     ~/apply_critique (lfd_msgs/srv/ApplyCritique): Eq. 3 over per-step labels of an
                episode it drove, with the advice operators some steps carry (learner.py); M is
                saved before the answer, and a refused request (or a failed save) leaves M and
-               its file exactly as they were. A request that arrives more than
-               critique_lifespan s after it was sent is dropped unseen (its DDS lifespan): DDS
-               keeps resending a request the link lost, and without a lifespan one sent during a
-               network partition is applied when the link returns, long after the critic gave up
-               on it and told the teacher it failed (not logged, not published, and sent again if
-               the teacher retries). It must be at most the critic's learner_timeout, and the
-               hosts' clocks must agree to well within it (DDS judges the age by the sender's
-               timestamp).
+               its file exactly as they were. Like every request to the node, one that arrives
+               more than request_lifespan s after it was sent is dropped unseen
+               (controller_node.py): one sent during a network partition would otherwise be
+               applied when the link returns, long after the critic gave up on it and told the
+               teacher it failed (not logged, not published, and sent again if the teacher
+               retries); so request_lifespan must be at most the critic's learner_timeout.
                ~/approve (lfd_msgs/srv/Approve): an execution it drove enters M as a trajectory
                of its own; each approval goes out on lfd/approval (lfd_msgs/Approval)
                ~/demonstrate (std_srvs/srv/SetBool): true starts, false stops, a demonstration
@@ -112,9 +110,6 @@ class LearnerNode(ControllerNode):
         declare(self, "operator_update", "credit", "how an advice operator is taken: credit, on the "
                 "datapoints used; execute, on the repeat, its steps added as datapoints",
                 choices=OPERATOR_UPDATES)
-        lifespan = declare(self, "critique_lifespan", 5.0, "s: a critique request older than "
-                           "this on arrival is dropped (at most the critic's learner_timeout)",
-                           above=0.0)
         settings = LearnerSettings.from_parameters(
             {name: self.get_parameter(name).value
              for name in (*LearnerSettings.parameter_names(), "position_limit")})
@@ -152,10 +147,11 @@ class LearnerNode(ControllerNode):
         self.demonstration_publisher = self.create_publisher(DemonstrationEvent, "lfd/demonstration",
                                                              EVENT_QOS)
         self.approval_publisher = self.create_publisher(Approval, "lfd/approval", EVENT_QOS)
+        requests = request_qos(self.request_lifespan)
         self.create_service(ApplyCritique, "~/apply_critique", self._on_apply_critique,
-                            qos_profile=request_qos(lifespan))
-        self.create_service(Approve, "~/approve", self._on_approve)
-        self.create_service(SetBool, "~/demonstrate", self._on_demonstrate)
+                            qos_profile=requests)
+        self.create_service(Approve, "~/approve", self._on_approve, qos_profile=requests)
+        self.create_service(SetBool, "~/demonstrate", self._on_demonstrate, qos_profile=requests)
         self._publish_status()
 
     def _setting(self, name: str) -> Applier:
