@@ -92,9 +92,10 @@ class ControllerNode(Node):
         self.position_limit = declare(self, "position_limit", POSITION_LIMIT, "m: positions "
                                       "farther from the odometry origin are refused as broken",
                                       above=0.0)
-        self.request_lifespan = declare(self, "request_lifespan", 5.0, "s: a request to this "
-                                        "node's services older than this on arrival is dropped "
-                                        "(at most its callers' timeouts)", above=0.0)
+        lifespan = declare(self, "request_lifespan", 5.0, "s: a request to this node's services "
+                           "older than this on arrival is dropped (at most its callers' timeouts)",
+                           above=0.0)
+        self.request_qos = request_qos(lifespan)  # of every service of the node
         self.demonstrating = False  # a person drives: record, whatever the episode's phase
 
         self.controller = Controller(None, self.limits, self.dt, position_limit=self.position_limit)
@@ -118,8 +119,7 @@ class ControllerNode(Node):
         # than rclpy builds the messages.
         self.create_subscription(Odometry, "odom", self._on_odometry, INPUT_QOS, raw=True)
         self.create_subscription(PoseStamped, "ball", self._on_ball, INPUT_QOS, raw=True)
-        self.create_service(SetBool, "~/enable", self._on_enable,
-                            qos_profile=request_qos(self.request_lifespan))
+        self.create_service(SetBool, "~/enable", self._on_enable, qos_profile=self.request_qos)
         self.create_timer(self.dt, self._on_tick)
 
     # Hooks --------------------------------------------------------------------------------

@@ -55,7 +55,7 @@ from lfd_learner.learner_settings import OPERATOR_UPDATES, LearnerSettings
 from lfd_learner.memory import LOOKUPS, Memory
 from lfd_learner.memory_file import MemoryFileError, load_memory, save_memory
 from lfd_learner.messages import decision_msg, set_time, to_time
-from lfd_learner.nodes import COMMAND_QOS, DECISION_QOS, EVENT_QOS, STATUS_QOS, request_qos, spin
+from lfd_learner.nodes import COMMAND_QOS, DECISION_QOS, EVENT_QOS, STATUS_QOS, spin
 from lfd_learner.operators import OperatorError, advice_of
 from lfd_learner.parameters import Applier, declare, path_parameter
 from lfd_learner.policy import ACTIONS, MODELS
@@ -147,11 +147,10 @@ class LearnerNode(ControllerNode):
         self.demonstration_publisher = self.create_publisher(DemonstrationEvent, "lfd/demonstration",
                                                              EVENT_QOS)
         self.approval_publisher = self.create_publisher(Approval, "lfd/approval", EVENT_QOS)
-        requests = request_qos(self.request_lifespan)
         self.create_service(ApplyCritique, "~/apply_critique", self._on_apply_critique,
-                            qos_profile=requests)
-        self.create_service(Approve, "~/approve", self._on_approve, qos_profile=requests)
-        self.create_service(SetBool, "~/demonstrate", self._on_demonstrate, qos_profile=requests)
+                            qos_profile=self.request_qos)
+        self.create_service(Approve, "~/approve", self._on_approve, qos_profile=self.request_qos)
+        self.create_service(SetBool, "~/demonstrate", self._on_demonstrate, qos_profile=self.request_qos)
         self._publish_status()
 
     def _setting(self, name: str) -> Applier:
