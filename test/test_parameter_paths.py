@@ -56,6 +56,11 @@ simulator:
     assert in_ns == {"shared": first, "given_later": second, "own": second, "memory_file": second}
 
 
+@pytest.mark.parametrize("argv", [["learner"], ["learner", "--ros-args"], ["learner", "--ros-args", "-p"]])
+def test_a_command_line_that_sets_nothing_has_no_sources(argv: list[str]) -> None:
+    assert parameter_sources(argv, "learner") == {}
+
+
 def test_a_relative_path_resolves_against_its_source(
         tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
     monkeypatch.chdir(tmp_path)

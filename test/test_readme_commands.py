@@ -1,6 +1,8 @@
 """The README's node command lines, run as a person would, from a directory other than the
 repository: each node starts (the simulator finds its condition sets relative to the parameter
-file) and has every value the line sets with -p, read back through its parameter service.
+file) and has every value the line sets with -p, read back through its parameter service; and
+so does each node started with no arguments at all (`ros2 run lfd_sim simulator`), on its
+defaults.
 Each of its parameters is described, and either applied at run time (RUN_TIME: a set of it is
 taken) or read-only (a set is refused with the reason), as its descriptor says.
 
@@ -95,7 +97,13 @@ def free_port() -> int:
         return probe.getsockname()[1]
 
 
-@pytest.mark.parametrize("command", readme_commands(), ids=lambda c: " ".join(Path(w).name for w in c))
+def bare_commands() -> list[list[str]]:
+    """Each node's executable alone, as `ros2 run <package> <executable>` runs it."""
+    return [[str(executable_path(package, name))] for name, package in EXECUTABLES.items()]
+
+
+@pytest.mark.parametrize("command", readme_commands() + bare_commands(),
+                         ids=lambda c: " ".join(Path(w).name for w in c))
 def test_a_readme_command_line_sets_what_it_says_from_anywhere(command: list[str], tmp_path: Path) -> None:
     name = Path(command[0]).name
     extra = ["-p", f"page:port:={free_port()}"] if name == "page" else []
@@ -115,7 +123,7 @@ def test_a_readme_command_line_sets_what_it_says_from_anywhere(command: list[str
             process.check_running()
         got = dict(zip(request.names, (parameter_value_to_python(v) for v in answer.values), strict=True))
         assert {key: got[key] for key in values} == values, process.log_path.read_text()
-        if name == "recorder":  # a relative output: in the working directory
+        if name == "recorder" and "output" in values:  # a relative output: in the working directory
             assert (tmp_path / values["output"]).is_dir()
     finally:
         process.stop()

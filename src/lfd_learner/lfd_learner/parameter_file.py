@@ -13,6 +13,7 @@ install), where every package of the graph finds them.
 from __future__ import annotations
 
 from collections.abc import Sequence
+from itertools import pairwise
 from pathlib import Path
 from typing import Any
 
@@ -93,7 +94,7 @@ def parameter_sources(argv: Sequence[str], node_name: str, namespace: str = "/")
     everyone: dict[str, Path | None] = {}
     own: dict[str, Path | None] = {}
     arguments = ros_arguments(argv)
-    for argument, given in zip(arguments, [*arguments[1:], ""], strict=True):
+    for argument, given in pairwise([*arguments, ""]):
         if argument == "--params-file":
             path = Path(given).absolute()
             document = _document(path)
