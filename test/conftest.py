@@ -35,6 +35,9 @@ os.environ["ROS_DOMAIN_ID"] = str(_domain_id)
 os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
 os.environ.setdefault("ROS_LOG_DIR", tempfile.mkdtemp(prefix="lfd-ros-log-"))
 os.environ.setdefault("RCUTILS_COLORIZED_OUTPUT", "0")
+# The nodes' Fast DDS profile (config/fastdds.xml), for the stand-in services tests serve too.
+os.environ.setdefault("FASTRTPS_DEFAULT_PROFILES_FILE", str(Path(__file__).resolve().parents[1] / "config"
+                                                            / "fastdds.xml"))
 
 
 def _interrupt(signum: int, frame: object) -> None:

@@ -9,8 +9,10 @@ setup(
     data_files=[
         ("share/ament_index/resource_index/packages", [f"resource/{package_name}"]),
         (f"share/{package_name}", ["package.xml"]),
-        # The graph's parameter file and the stored condition sets it names (parameter_file.py).
-        (f"share/{package_name}/config", ["../../config/lfd.yaml", "../../config/initial_conditions.csv"]),
+        # The graph's parameter file and the stored condition sets it names (parameter_file.py),
+        # and the nodes' Fast DDS profile (nodes.py).
+        (f"share/{package_name}/config", ["../../config/lfd.yaml", "../../config/initial_conditions.csv",
+                                          "../../config/fastdds.xml"]),
     ],
     install_requires=["setuptools"],
     zip_safe=True,

@@ -38,7 +38,7 @@ from collections.abc import Callable, Iterator
 from pathlib import Path
 
 import rclpy
-from lfd_learner.nodes import REPLAY_CLOCK_QOS, STARTUP_ERRORS, exit_with_error
+from lfd_learner.nodes import REPLAY_CLOCK_QOS, STARTUP_ERRORS, exit_with_error, init
 from lfd_learner.parameters import declare, path_parameter
 from rclpy.duration import Duration
 from rclpy.node import Node
@@ -175,7 +175,7 @@ class Player(Node):
 
 def main(args: list[str] | None = None) -> None:
     try:
-        rclpy.init(args=args)
+        init(args)
         player = Player()
     except (PlayerError, BagReadError, *STARTUP_ERRORS) as error:
         exit_with_error(error)

@@ -52,7 +52,7 @@ from typing import Any
 import rclpy
 from lfd_learner.inbox import Inbox
 from lfd_learner.messages import stamp_from_cdr, to_ns
-from lfd_learner.nodes import STARTUP_ERRORS, exit_with_error
+from lfd_learner.nodes import STARTUP_ERRORS, exit_with_error, init
 from lfd_learner.parameters import declare, path_parameter
 from rclpy.clock import Clock, ClockType
 from rclpy.exceptions import InvalidTopicNameException
@@ -254,7 +254,7 @@ def main(args: list[str] | None = None) -> None:
     # rclpy.init. Replacing Python's KeyboardInterrupt there means no message is half-written.
     signal.signal(signal.SIGINT, lambda signum, frame: None)
     try:
-        rclpy.init(args=args)
+        init(args)
         recorder = Recorder()
     except (BagError, *STARTUP_ERRORS) as error:
         exit_with_error(error)

@@ -41,7 +41,7 @@ import numpy as np
 import rclpy
 from aiohttp import WSMsgType, web
 from ament_index_python.packages import get_package_share_directory
-from lfd_learner.nodes import EVENT_QOS, STARTUP_ERRORS, STATUS_QOS, exit_with_error
+from lfd_learner.nodes import EVENT_QOS, STARTUP_ERRORS, STATUS_QOS, exit_with_error, init
 from lfd_learner.operators import OPERATORS
 from lfd_learner.parameter_file import installed_config, node_parameters
 from lfd_learner.parameters import declare, path_parameter
@@ -330,7 +330,7 @@ async def serve(node: PageNode) -> None:
 def main(args: list[str] | None = None) -> None:
     context = rclpy.Context()
     try:
-        rclpy.init(args=args, context=context, signal_handler_options=SignalHandlerOptions.NO)
+        init(args, context=context, signal_handler_options=SignalHandlerOptions.NO)
         node = PageNode(context)
     except STARTUP_ERRORS as error:
         rclpy.try_shutdown(context=context)

@@ -1,5 +1,5 @@
-"""What the graph's nodes share: every topic's QoS, and spin(), the body of each node's main(),
-with exit_with_error for a node that cannot start.
+"""What the graph's nodes share: every topic's QoS, init() and spin(), the body of each node's
+main(), with exit_with_error for a node that cannot start.
 
 QoS of the topics (the README's topic table):
     odom, ball     in lockstep the simulator's writers keep all (STATE_LOCKSTEP_QOS): a reader
@@ -27,11 +27,12 @@ partition, when its caller has given up) takes request_qos, with a lifespan.
 
 from __future__ import annotations
 
+import os
 import sys
 import time
 from collections.abc import Callable
 from pathlib import Path
-from typing import NoReturn, Protocol, runtime_checkable
+from typing import Any, NoReturn, Protocol, runtime_checkable
 
 import rclpy
 from rclpy.duration import Duration
@@ -41,6 +42,8 @@ from rclpy.experimental.events_executor import EventsExecutor
 from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+
+from lfd_learner.parameter_file import installed_config
 
 _ALL = QoSProfile(history=HistoryPolicy.KEEP_ALL, reliability=ReliabilityPolicy.RELIABLE)
 INPUT_QOS = _ALL
@@ -88,6 +91,13 @@ def request_qos(lifespan: float) -> QoSProfile:
                       durability=DurabilityPolicy.VOLATILE, lifespan=Duration(seconds=lifespan))
 
 
+def init(args: list[str] | None = None, **kwargs: Any) -> None:
+    """rclpy.init(args, **kwargs), the node's Fast DDS profile taken first unless the environment
+    names one (config/fastdds.xml: a service's response waits for a client discovered late)."""
+    os.environ.setdefault("FASTRTPS_DEFAULT_PROFILES_FILE", str(installed_config("fastdds.xml")))
+    rclpy.init(args=args, **kwargs)
+
+
 def spin(node_factory: Callable[[], Node], args: list[str] | None = None,
          executor_type: Callable[[], Executor] = EventsExecutor) -> None:
     """main() of a node: init, spin until Ctrl-C or shutdown, clean up (ros2/examples style);
@@ -99,7 +109,7 @@ def spin(node_factory: Callable[[], Node], args: list[str] | None = None,
     batches (TakesInBatches) takes them every take_period between the executor's callbacks, or
     after _IDLE_TAKE_PERIOD when the last take found none."""
     try:
-        rclpy.init(args=args)
+        init(args)
         node = node_factory()
     except KeyboardInterrupt:
         rclpy.try_shutdown()
