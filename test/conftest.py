@@ -35,9 +35,6 @@ os.environ["ROS_DOMAIN_ID"] = str(_domain_id)
 os.environ["ROS_AUTOMATIC_DISCOVERY_RANGE"] = "LOCALHOST"
 os.environ.setdefault("ROS_LOG_DIR", tempfile.mkdtemp(prefix="lfd-ros-log-"))
 os.environ.setdefault("RCUTILS_COLORIZED_OUTPUT", "0")
-# The nodes' Fast DDS profile (config/fastdds.xml), for the stand-in services tests serve too.
-os.environ.setdefault("FASTRTPS_DEFAULT_PROFILES_FILE", str(Path(__file__).resolve().parents[1] / "config"
-                                                            / "fastdds.xml"))
 
 
 def _interrupt(signum: int, frame: object) -> None:
@@ -51,6 +48,8 @@ signal.signal(signal.SIGTERM, _interrupt)
 
 REPO = Path(__file__).resolve().parents[1]
 CONFIG = REPO / "config"
+# The nodes' Fast DDS profile, for the stand-in services some tests serve too (nodes.init()).
+os.environ.setdefault("FASTRTPS_DEFAULT_PROFILES_FILE", str(CONFIG / "fastdds.xml"))
 
 
 @pytest.fixture

@@ -17,6 +17,7 @@ and a loaded machine must make a test slower, not make it fail.
 
 from __future__ import annotations
 
+import socket
 import threading
 import time
 from collections.abc import Callable, Iterator
@@ -80,3 +81,10 @@ def call_service(client: Client, request: Any, timeout: float) -> Any:
         client.remove_pending_request(future)
         raise TimeoutError(f"service {client.srv_name} did not answer within {timeout} s")
     return future.result()
+
+
+def free_port() -> int:
+    """A TCP port free on 127.0.0.1 now (for a page node of the test's own)."""
+    with socket.socket() as probe:
+        probe.bind(("127.0.0.1", 0))
+        return probe.getsockname()[1]

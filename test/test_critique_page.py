@@ -14,7 +14,6 @@ from __future__ import annotations
 
 import json
 import os
-import socket
 import urllib.error
 import urllib.request
 from collections.abc import Iterator
@@ -32,7 +31,7 @@ from lfd_learner.memory_file import load_memory
 from lfd_learner.messages import command_from_twist, to_ns
 from lfd_learner.nodes import EVENT_QOS, INPUT_QOS, STATUS_QOS
 from rclpy.node import Node
-from ros_helpers import call_service, spinning_node, wait_for
+from ros_helpers import call_service, free_port, spinning_node, wait_for
 from visualization_msgs.msg import Marker, MarkerArray
 
 from lfd_msgs.msg import EpisodeEvent, MemoryStatus
@@ -73,12 +72,6 @@ def chromium() -> Iterator[Any]:
         browser = playwright.chromium.launch(executable_path=CHROMIUM, args=CHROMIUM_ARGS)
         yield browser
         browser.close()
-
-
-def free_port() -> int:
-    with socket.socket() as probe:
-        probe.bind(("127.0.0.1", 0))
-        return probe.getsockname()[1]
 
 
 @dataclass

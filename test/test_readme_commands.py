@@ -17,7 +17,6 @@ import contextlib
 import os
 import re
 import shlex
-import socket
 from pathlib import Path
 from typing import Any
 
@@ -29,7 +28,7 @@ from rcl_interfaces.msg import Parameter as ParameterMsg
 from rcl_interfaces.srv import DescribeParameters, GetParameters, ListParameters, SetParameters
 from rclpy.node import Node
 from rclpy.parameter import parameter_value_to_python
-from ros_helpers import call_service, spinning_node
+from ros_helpers import call_service, free_port, spinning_node
 
 REPO = Path(__file__).resolve().parents[1]
 TIMEOUT = 60.0  # s: generous, for a machine shared with other test sessions
@@ -89,12 +88,6 @@ def check_parameters(node: Node, name: str) -> None:
     results = call(SetParameters, request).results
     refused = {n: r.reason for n, r in zip(names, results, strict=True) if not r.successful}
     assert refused == {n: f"Trying to set a read-only parameter: {n}." for n in names if n not in run_time}
-
-
-def free_port() -> int:
-    with socket.socket() as probe:
-        probe.bind(("127.0.0.1", 0))
-        return probe.getsockname()[1]
 
 
 def bare_commands() -> list[list[str]]:

@@ -12,7 +12,6 @@ from __future__ import annotations
 
 import contextlib
 import os
-import socket
 import threading
 import time
 from pathlib import Path
@@ -24,19 +23,13 @@ from lfd_learner.nodes import init
 from lfd_learner.parameter_file import installed_config
 from rcl_interfaces.srv import GetParameters
 from rclpy.qos import DurabilityPolicy, QoSProfile
-from ros_helpers import call_service, spinning_node
+from ros_helpers import call_service, free_port, spinning_node
 
 TIMEOUT = 60.0  # s: generous, for a machine shared with other test sessions
 WAIT = 2.0  # s: the profile's max_blocking_time
 # One node of each main(): spin() (simulator, learner) and the two with their own loops.
 NODES = {"simulator": "lfd_sim", "learner": "lfd_learner", "recorder": "lfd_bag", "page": "lfd_critic"}
 PROFILE = "FASTRTPS_DEFAULT_PROFILES_FILE"
-
-
-def free_port() -> int:
-    with socket.socket() as probe:
-        probe.bind(("127.0.0.1", 0))
-        return probe.getsockname()[1]
 
 
 @pytest.mark.parametrize("name", NODES)
