@@ -6,7 +6,7 @@ the answer is dropped. A busy machine can discover a new client's reader later t
 README command tests lost their get_parameters answers so in CI). The nodes' profile makes the
 wait 2 s. It is seen here with a client whose reader can never match (it asks for transient
 local answers, the service offers volatile ones): the node's executor waits for it for the
-profile's time, so a good client's call sent just after it is answered only then."""
+profile's time, and a good client's call waits behind it."""
 
 from __future__ import annotations
 
@@ -30,6 +30,7 @@ WAIT = 2.0  # s: the profile's max_blocking_time
 # One node of each main(): spin() (simulator, learner) and the two with their own loops.
 NODES = {"simulator": "lfd_sim", "learner": "lfd_learner", "recorder": "lfd_bag", "page": "lfd_critic"}
 PROFILE = "FASTRTPS_DEFAULT_PROFILES_FILE"
+DROPPED = "client will not receive response"  # rmw_fastrtps, logged by rclpy
 
 
 @pytest.mark.parametrize("name", NODES)
@@ -51,13 +52,20 @@ def test_an_answer_waits_for_a_client_whose_reader_is_not_matched_yet(name: str,
             never = node.create_client(GetParameters, service, qos_profile=unmatched)
             answered = threading.Event()
             never.call_async(request).add_done_callback(lambda _: answered.set())
-            sent = time.monotonic()
-            call_service(good, request, TIMEOUT)
-            waited = time.monotonic() - sent
+            # The node takes that call once it has discovered the new client, which can be after
+            # a good call sent now: good calls go one after the other until the node has dropped
+            # the answer, and one of them waited behind it.
+            waits = []
+            deadline = time.monotonic() + TIMEOUT
+            while DROPPED not in process.log_path.read_text():
+                assert time.monotonic() < deadline, f"{name} never dropped the unmatched caller's answer"
+                sent = time.monotonic()
+                call_service(good, request, TIMEOUT)
+                waits.append(time.monotonic() - sent)
             process.check_running()
         assert not answered.is_set()
-        assert waited >= 0.75 * WAIT, f"answered after {waited:.2f} s: {name} waits as Fast DDS's default"
-        assert "client will not receive response" in process.log_path.read_text()
+        assert max(waits, default=0.0) >= 0.75 * WAIT, \
+            f"answered within {max(waits, default=0.0):.2f} s: {name} waits as Fast DDS's default"
     finally:
         process.stop()
 
