@@ -224,12 +224,14 @@ class TwoHosts:
     workstation: Host
 
     def set_link(self, up: bool) -> tuple[int, int]:
-        """Bring the robot's end of the link up (once it runs again) or down; the monotonic and
-        wall times after."""
+        """Bring the robot's end of the link down, or up and wait until it runs again; the
+        monotonic and wall times of the change (for up, before the wait: the link may carry
+        messages before `ip` shows it running)."""
         _ip("-n", self.robot.namespace, "link", "set", self.robot.interface, "up" if up else "down")
+        changed = time.monotonic_ns(), time.time_ns()
         if up:
             _wait_running((self.robot, self.workstation))
-        return time.monotonic_ns(), time.time_ns()
+        return changed
 
     @contextlib.contextmanager
     def partition(self) -> Iterator[list[Link]]:
