@@ -14,6 +14,7 @@ import contextlib
 import os
 import threading
 import time
+import xml.etree.ElementTree as ET
 from pathlib import Path
 
 import pytest
@@ -26,10 +27,15 @@ from rclpy.qos import DurabilityPolicy, QoSProfile
 from ros_helpers import call_service, free_port, spinning_node
 
 TIMEOUT = 60.0  # s: generous, for a machine shared with other test sessions
-WAIT = 2.0  # s: the profile's max_blocking_time
+PROFILE = "FASTRTPS_DEFAULT_PROFILES_FILE"
+
+
+# s: how long the installed profile's service writers wait (Fast DDS: sec and nanosec)
+_WAIT = ET.parse(installed_config("fastdds.xml")).find(
+    ".//{*}data_writer[@profile_name='service']/{*}qos/{*}reliability/{*}max_blocking_time")
+WAIT = float(_WAIT.findtext("{*}sec", "0")) + float(_WAIT.findtext("{*}nanosec", "0")) * 1e-9
 # One node of each main(): spin() (simulator, learner) and the two with their own loops.
 NODES = {"simulator": "lfd_sim", "learner": "lfd_learner", "recorder": "lfd_bag", "page": "lfd_critic"}
-PROFILE = "FASTRTPS_DEFAULT_PROFILES_FILE"
 DROPPED = "client will not receive response"  # rmw_fastrtps, logged by rclpy
 
 
