@@ -3,10 +3,12 @@
 1. Headless (`experiment run --mode headless`, the full condition sets): wall seconds of the
    episode loop (report.json run.wall_time_s) and of the whole command, and the CPU seconds of
    the command; median and range over repeats. Goal: one seed in at most 10 s.
-2. Through the graph (`experiment run --mode ros --conditions N`, everything recorded): the
-   real-time factor of the episode loop = simulated s of all episodes (episodes.jsonl
-   durations) / run.wall_time_s, and the CPU each process of the graph (simulator, teacher,
-   learner, critic, recorder, and the experiment's own process) spends per simulated step,
+2. Through the graph (`experiment run --mode ros --conditions N`, everything recorded), as the
+   experiment runs it (the simulator, teacher and learner composed in one process) and with
+   `--separate` (each in a process of its own), the two alternating: the real-time factor of
+   the episode loop = simulated s of all episodes (episodes.jsonl durations) /
+   run.wall_time_s, and the CPU each process of the graph (the composed one or the simulator,
+   teacher and learner; critic, recorder, and the experiment's own process) spends per simulated step,
    read from /proc while the run goes on. The CPU figures count from the end of the first
    episode to the end of the last: start-up (imports, discovery) and shutdown are left out;
    per-episode work (service calls, the critic's answers, memory saves) is in. Median and range
@@ -15,6 +17,7 @@
 Run from the workspace root after `source install/setup.bash`:
 
     python bench/bench_experiment.py [--repeats 3] [--conditions 20] [--skip-headless] [--skip-ros]
+                                     [--graphs composed separate]
 
 It uses ROS_DOMAIN_ID (default 113) and localhost-only discovery; the runs go to a temporary
 directory.
@@ -35,7 +38,8 @@ from pathlib import Path
 
 REPO = Path(__file__).resolve().parents[1]
 POLL = 0.05  # s between looks at the graph's processes
-PROCESSES = ("simulator", "teacher", "learner", "critic", "recorder", "experiment")
+PROCESSES = ("composed", "simulator", "teacher", "learner", "critic", "recorder", "experiment")
+GRAPHS = {"composed": [], "separate": ["--separate"]}  # the run's options
 
 
 def cpu_seconds(pid: int) -> float | None:
@@ -113,18 +117,19 @@ def bench_headless(runs: Path, repeats: int, env: dict[str, str]) -> None:
           f"{statistics.median(total):.1f} s wall, {statistics.median(cpu):.1f} s CPU (goal: at most 10 s)")
 
 
-def ros_run(runs: Path, name: str, conditions: int,
+def ros_run(runs: Path, name: str, graph: str, conditions: int,
             env: dict[str, str]) -> tuple[float, int, float, dict[str, float]]:
     """One run through the graph: (simulated s, steps, loop wall s, CPU s per step by process)."""
     directory = runs / name
-    arguments = ["--mode", "ros", "--conditions", str(conditions)]
+    arguments = ["--mode", "ros", "--conditions", str(conditions), *GRAPHS[graph]]
+    expected = len(PROCESSES) - (3 if graph == "composed" else 1)
     process = subprocess.Popen(experiment(arguments, runs, name, env), env=env, cwd=REPO,
                                stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
     samples: list[Sample] = []
     pids: dict[str, int] = {}
     while process.poll() is None:
         pids["experiment"] = process.pid
-        if len(pids) < len(PROCESSES):  # until every node's process has started
+        if len(pids) < expected:  # until every node's process has started
             pids.update(children(process.pid))
         sample = Sample(lines(directory / "episodes.jsonl"))
         for node, pid in pids.items():
@@ -149,22 +154,33 @@ def ros_run(runs: Path, name: str, conditions: int,
     return simulated, sum(round(e["duration"] / dt) for e in episodes), report["wall_time_s"], cpu
 
 
-def bench_ros(runs: Path, repeats: int, conditions: int, env: dict[str, str]) -> None:
-    rtfs, cpus, walls = [], [], []
+def bench_ros(runs: Path, repeats: int, conditions: int, graphs: list[str], env: dict[str, str]) -> None:
+    rtfs: dict[str, list[float]] = {graph: [] for graph in graphs}
+    walls: dict[str, list[float]] = {graph: [] for graph in graphs}
+    cpus: dict[str, list[dict[str, float]]] = {graph: [] for graph in graphs}
     simulated = steps = 0
     for k in range(repeats):
-        simulated, steps, wall, cpu = ros_run(runs, f"ros-{k}", conditions, env)
-        rtfs.append(simulated / wall)
-        walls.append(wall)
-        cpus.append(cpu)
+        for graph in graphs:  # alternating, so that a machine's drift falls on both
+            simulated, steps, wall, cpu = ros_run(runs, f"ros-{graph}-{k}", graph, conditions, env)
+            rtfs[graph].append(simulated / wall)
+            walls[graph].append(wall)
+            cpus[graph].append(cpu)
     print(f"graph (--mode ros --conditions {conditions}, recorded), {simulated:.1f} simulated s = "
-          f"{steps} steps per run, median of {repeats}: RTF {statistics.median(rtfs):.1f}x "
-          f"[{min(rtfs):.1f} .. {max(rtfs):.1f}] (goal: at least 50), episode loop "
-          f"{statistics.median(walls):.1f} s = {statistics.median(walls) / steps * 1e3:.2f} ms wall/step")
-    per_node = {node: statistics.median(c[node] * 1e3 for c in cpus) for node in PROCESSES
-                if all(node in c for c in cpus)}
-    print("  CPU ms per simulated step: " + ", ".join(f"{node} {ms:.2f}" for node, ms in per_node.items())
-          + f"; all {sum(per_node.values()):.2f}")
+          f"{steps} steps per run, median of {repeats}:")
+    for graph in graphs:
+        wall = statistics.median(walls[graph])
+        print(f"  {graph}: RTF {statistics.median(rtfs[graph]):.1f}x [{min(rtfs[graph]):.1f} .. "
+              f"{max(rtfs[graph]):.1f}] (goal: at least 50), episode loop {wall:.1f} s = "
+              f"{wall / steps * 1e3:.2f} ms wall/step")
+        per_node = {node: statistics.median(c[node] * 1e3 for c in cpus[graph]) for node in PROCESSES
+                    if all(node in c for c in cpus[graph])}
+        print("    CPU ms per simulated step: "
+              + ", ".join(f"{node} {ms:.2f}" for node, ms in per_node.items())
+              + f"; all {sum(per_node.values()):.2f}")
+    if len(graphs) == 2:
+        first, second = graphs
+        print(f"  RTF ratio {first}/{second}: "
+              f"{statistics.median(rtfs[first]) / statistics.median(rtfs[second]):.2f}")
 
 
 def main() -> None:
@@ -173,6 +189,8 @@ def main() -> None:
     parser.add_argument("--conditions", type=int, default=20, help="conditions per set of the ros runs")
     parser.add_argument("--skip-headless", action="store_true")
     parser.add_argument("--skip-ros", action="store_true")
+    parser.add_argument("--graphs", nargs="+", choices=GRAPHS, default=list(GRAPHS),
+                        help="how the ros runs place the nodes (default: both, alternating)")
     options = parser.parse_args()
     env = dict(os.environ)
     env.setdefault("ROS_DOMAIN_ID", "113")
@@ -184,7 +202,7 @@ def main() -> None:
         if not options.skip_headless:
             bench_headless(runs, options.repeats, env)
         if not options.skip_ros:
-            bench_ros(runs, options.repeats, options.conditions, env)
+            bench_ros(runs, options.repeats, options.conditions, options.graphs, env)
 
 
 if __name__ == "__main__":

@@ -4,7 +4,9 @@ gives the same memory byte for byte and the same episodes; the memory holds data
 origin the method makes; `offline rebuild` gives that memory from the bag. One method for each
 way an operator is taken (credit: the learner's datapoints advised; execute: the repeat executes
 it and its steps become datapoints), with fewer neighbours than the study's methods so that a
-short run already advises and approves."""
+short run already advises and approves. The graph of one method runs each node in a process of
+its own (`experiment run --separate`), the other's as the experiment runs it by default, with
+the simulator, teacher and learner composed in one process: both give the headless memory."""
 
 from __future__ import annotations
 
@@ -38,12 +40,16 @@ METHODS = {
 }
 
 
+SEPARATE = {"execute"}  # the methods whose graph runs each node in a process of its own
+
+
 def run(runs: Path, methods_file: Path, method: str, mode: str) -> Path:
     name = f"{method}-{mode}"
+    separate = ["--separate"] if mode == "ros" and method in SEPARATE else []
     result = subprocess.run(
         [sys.executable, "-m", "lfd_experiment.cli", "run", "--runs", str(runs), "--mode", mode,
          "--name", name, "--conditions", str(CONDITIONS), "--methods-file", str(methods_file),
-         "--method", method],
+         "--method", method, *separate],
         cwd=REPO, capture_output=True, text=True, timeout=900)
     assert result.returncode == 0, result.stdout + result.stderr
     return runs / name
@@ -64,6 +70,12 @@ def test_the_graph_and_headless_give_the_same_memory_and_episodes(runs: tuple[st
     assert read_episode_log(ros / "episodes.jsonl") == read_episode_log(headless / "episodes.jsonl")
     assert json.loads((ros / "report.json").read_text())["results"] == \
         json.loads((headless / "report.json").read_text())["results"]
+
+
+def test_the_graph_placed_its_nodes_as_asked(runs: tuple[str, Path, Path]) -> None:
+    method, ros, _ = runs
+    chain = ["learner", "simulator", "teacher"] if method in SEPARATE else ["composed"]
+    assert sorted(p.stem for p in (ros / "logs").glob("*.log")) == sorted([*chain, "critic", "recorder"])
 
 
 def test_the_memory_holds_what_the_method_makes(runs: tuple[str, Path, Path]) -> None:

@@ -119,11 +119,13 @@ def test_ctrl_c_stops_the_run_cleanly_and_keeps_what_was_done(tmp_path: Path, si
 
 def test_the_nodes_of_a_killed_run_stop_with_it(tmp_path: Path) -> None:
     """Issue 13: after a kill -9 of `experiment run` its five nodes ran on, on the DDS domain of
-    the next run. They stop with it (a parent-death signal), the recorder closing its bag."""
+    the next run. They stop with it (a parent-death signal), the recorder closing its bag. The
+    five are in three processes: the simulator, teacher and learner composed, the critic, the
+    recorder."""
     process = started_run(tmp_path, 3)
     try:
         nodes = set(nodes_of(tmp_path).split()) - {str(process.pid)}
-        assert len(nodes) == 5, "the run's five nodes are not running"
+        assert len(nodes) == 3, "the run's three processes are not running"
         process.kill()
         process.wait(timeout=10)
         deadline = time.monotonic() + 30

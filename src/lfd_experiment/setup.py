@@ -18,5 +18,6 @@ setup(
     maintainer_email="lfd@example.com",
     description="The HRI 2007 learning-by-demonstration-with-critique experiment, end to end",
     license="Apache-2.0",
-    entry_points={"console_scripts": [f"experiment = {package_name}.cli:main"]},
+    entry_points={"console_scripts": [f"experiment = {package_name}.cli:main",
+                                      f"composed = {package_name}.composed:main"]},
 )

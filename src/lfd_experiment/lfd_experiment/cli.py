@@ -108,7 +108,7 @@ def configurations(args: argparse.Namespace, methods: list[str], teachers: list[
 
 def spec(args: argparse.Namespace, c: Configuration, seed: int | None = None) -> RunSpec:
     return RunSpec(args.parameters, c, args.initial_conditions, seed if seed is not None else args.seed,
-                   args.conditions, args.mode, not args.no_bag)
+                   args.conditions, args.mode, not args.no_bag, args.separate)
 
 
 def command_run(args: argparse.Namespace) -> int:
@@ -329,14 +329,18 @@ def main(argv: Sequence[str] | None = None) -> int:
     run.add_argument("--mode", choices=("ros", "headless"), default="ros")
     run.add_argument("--seed", type=int, help="draw new condition sets and round order with this seed")
     run.add_argument("--no-bag", action="store_true", help="ros mode: do not record")
+    run.add_argument("--separate", action="store_true",
+                     help="ros mode: the simulator, teacher and learner each in a process of its own "
+                          "(default: one process, `composed`)")
     run.set_defaults(handler=command_run)
     sweep = commands.add_parser("sweep", parents=[common, one, many], help="headless runs over seeds")
-    sweep.set_defaults(handler=command_sweep, no_bag=True, mode="headless", seed=None)
+    sweep.set_defaults(handler=command_sweep, no_bag=True, mode="headless", seed=None, separate=False)
     compare = commands.add_parser("compare", parents=[common, many],
                                   help="methods and teachers side by side over seeds, headless")
     compare.add_argument("--methods", nargs="+", help="default: every method of the methods file")
     compare.add_argument("--teachers", nargs="+", help="default: every teacher profile")
-    compare.set_defaults(handler=command_compare, no_bag=True, mode="headless", seed=None)
+    compare.set_defaults(handler=command_compare, no_bag=True, mode="headless", seed=None,
+                         separate=False)
     report = commands.add_parser("report", help="the figures of a run, again")
     report.add_argument("run", type=Path, help="the run's directory")
     report.add_argument("--bag", type=Path, help="read the episodes from this bag instead")

@@ -1,6 +1,8 @@
 """The protocol's Graph through the ROS graph: the simulator in lockstep, the teacher, the
 learner, the critic and the recorder as processes (started as `ros2 run` would), driven over
-their services like a person at the command line would drive them.
+their services like a person at the command line would drive them. The simulator, the teacher
+and the learner, the lockstep chain, share one process (`composed`, composed.py) unless the
+graph is made with separate=True.
 
 An episode: /simulator/reset, wait for its END on lfd/episode; after a demonstration, wait
 until the learner's lfd/memory says it holds it. The record of a critique execution is fetched
@@ -38,13 +40,13 @@ from lfd_experiment.graph import (
 from lfd_msgs.msg import EpisodeEvent, MemoryStatus
 from lfd_msgs.srv import Approve, Critique, GetEpisode, Reset
 
-NODES = (("lfd_sim", "simulator"), ("lfd_sim", "teacher"), ("lfd_learner", "learner"),
-         ("lfd_critic", "critic"))
+CHAIN = (("lfd_sim", "simulator"), ("lfd_sim", "teacher"), ("lfd_learner", "learner"))
 TIMEOUT = 30.0  # s of wall time any one step of the protocol may take before the run fails
 
 
 class RosGraph:
-    def __init__(self, directory: Path, parameters: Path, record: bool = True) -> None:
+    def __init__(self, directory: Path, parameters: Path, record: bool = True,
+                 separate: bool = False) -> None:
         logs = directory / "logs"
         logs.mkdir(exist_ok=True)
         # The phases whose demonstrations the learner adds to its memory (and announces on lfd/memory).
@@ -54,8 +56,15 @@ class RosGraph:
         self._synthesising = False
         self._processes: list[NodeProcess] = []
         arguments = ros_arguments([parameters])
-        for package, executable in NODES:
-            self._processes.append(node_process(package, executable, arguments=arguments, log_dir=logs))
+        if separate:
+            for package, executable in CHAIN:
+                self._processes.append(node_process(package, executable, arguments=arguments,
+                                                    log_dir=logs))
+        else:
+            self._processes.append(node_process(
+                "lfd_experiment", "composed", log_dir=logs,
+                arguments=[executable for _, executable in CHAIN] + arguments))
+        self._processes.append(node_process("lfd_critic", "critic", arguments=arguments, log_dir=logs))
         if record:
             self._processes.append(node_process(
                 "lfd_bag", "recorder", log_dir=logs,

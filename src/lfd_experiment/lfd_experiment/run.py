@@ -44,6 +44,7 @@ class RunSpec:
     conditions: int = 0  # only the first N conditions of each set (0: all)
     mode: str = "headless"  # or "ros"
     record: bool = True  # ros: record a bag
+    separate: bool = False  # ros: the simulator, teacher and learner each in a process of its own
 
 
 @dataclass(frozen=True)
@@ -114,7 +115,8 @@ def run_once(spec: RunSpec, directory: Path, progress: Progress | None = None) -
     if spec.mode == "ros":
         from lfd_experiment.ros_graph import RosGraph
 
-        graph: Graph = (ros_graph := RosGraph(directory, parameters, record=spec.record))
+        ros_graph = RosGraph(directory, parameters, record=spec.record, separate=spec.separate)
+        graph: Graph = ros_graph
 
         def memory() -> Memory:  # the learner's file, which it writes before it answers
             return load_memory(directory / "memory.npz")

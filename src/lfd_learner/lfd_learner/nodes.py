@@ -1,5 +1,5 @@
 """What the graph's nodes share: every topic's QoS, init() and spin(), the body of each node's
-main(), with exit_with_error for a node that cannot start.
+main() (spin_nodes: of a process of several), with exit_with_error for a node that cannot start.
 
 QoS of the topics (the README's topic table):
     odom, ball     in lockstep the simulator's writers keep all (STATE_LOCKSTEP_QOS): a reader
@@ -30,7 +30,7 @@ from __future__ import annotations
 import os
 import sys
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import Any, NoReturn, Protocol, runtime_checkable
 
@@ -100,38 +100,56 @@ def init(args: list[str] | None = None, **kwargs: Any) -> None:
 
 def spin(node_factory: Callable[[], Node], args: list[str] | None = None,
          executor_type: Callable[[], Executor] = EventsExecutor) -> None:
-    """main() of a node: init, spin until Ctrl-C or shutdown, clean up (ros2/examples style);
-    a node that cannot start (STARTUP_ERRORS) says why in one line and exits with status 1.
+    """main() of a node: spin_nodes with one node."""
+    spin_nodes([node_factory], args, executor_type)
+
+
+def spin_nodes(node_factories: Sequence[Callable[[], Node]], args: list[str] | None = None,
+               executor_type: Callable[[], Executor] = EventsExecutor) -> None:
+    """main() of a process of nodes: init, make the nodes, spin them in one executor until Ctrl-C
+    or shutdown, clean up (ros2/examples style); a node that cannot start (STARTUP_ERRORS) says
+    why in one line and the process exits with status 1.
 
     The events executor halves the per-step cost of the lockstep graph (bench/); in rclpy 7.1
     it completes no client futures, so a node that awaits its calls' answers in callbacks
     takes rclpy's SingleThreadedExecutor (executor_type). A node that takes messages in
     batches (TakesInBatches) takes them every take_period between the executor's callbacks, or
     after _IDLE_TAKE_PERIOD when the last take found none."""
+    nodes: list[Node] = []
     try:
         init(args)
-        node = node_factory()
+        for factory in node_factories:
+            nodes.append(factory())
     except KeyboardInterrupt:
-        rclpy.try_shutdown()
+        _destroy(nodes)
         return
     except STARTUP_ERRORS as error:
+        _destroy(nodes)
         exit_with_error(error)
     try:
         # The events executor's spin() of rclpy 7.1 stops serving callbacks here, spin_once()
         # does not.
         executor = executor_type()
-        executor.add_node(node)
-        batched = node if isinstance(node, TakesInBatches) else None
-        due = time.monotonic()
+        for node in nodes:
+            executor.add_node(node)
+        batched = [node for node in nodes if isinstance(node, TakesInBatches)]
+        due = {id(node): time.monotonic() for node in batched}
         while rclpy.ok():
-            if batched is None:
+            if not batched:
                 executor.spin_once(timeout_sec=0.1)
                 continue
-            executor.spin_once(timeout_sec=max(0.0, due - time.monotonic()))
-            if time.monotonic() >= due:
-                due = time.monotonic() + (batched.take_period if batched.take() else _IDLE_TAKE_PERIOD)
+            executor.spin_once(timeout_sec=max(0.0, min(due.values()) - time.monotonic()))
+            for node in batched:
+                if time.monotonic() >= due[id(node)]:
+                    due[id(node)] = time.monotonic() + (node.take_period if node.take()
+                                                        else _IDLE_TAKE_PERIOD)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     finally:
+        _destroy(nodes)
+
+
+def _destroy(nodes: list[Node]) -> None:
+    for node in nodes:
         node.destroy_node()
-        rclpy.try_shutdown()
+    rclpy.try_shutdown()
