@@ -4,11 +4,11 @@
    episode loop (report.json run.wall_time_s) and of the whole command, and the CPU seconds of
    the command; median and range over repeats. Goal: one seed in at most 10 s.
 2. Through the graph (`experiment run --mode ros --conditions N`, everything recorded), as the
-   experiment runs it (the simulator, teacher and learner composed in one process) and with
-   `--separate` (each in a process of its own), the two alternating: the real-time factor of
-   the episode loop = simulated s of all episodes (episodes.jsonl durations) /
-   run.wall_time_s, and the CPU each process of the graph (the composed one or the simulator,
-   teacher and learner; critic, recorder, and the experiment's own process) spends per simulated step,
+   experiment runs it (two processes: the simulator, teacher and learner composed, and the
+   critic with the recorder) and with `--separate` (each node in a process of its own), the two
+   alternating: the real-time factor of the episode loop = simulated s of all episodes
+   (episodes.jsonl durations) / run.wall_time_s, and the CPU each process of the graph (named
+   for its nodes, and the experiment's own process) spends per simulated step,
    read from /proc while the run goes on. The CPU figures count from the end of the first
    episode to the end of the last: start-up (imports, discovery) and shutdown are left out;
    per-episode work (service calls, the critic's answers, memory saves) is in. Median and range
@@ -38,8 +38,10 @@ from pathlib import Path
 
 REPO = Path(__file__).resolve().parents[1]
 POLL = 0.05  # s between looks at the graph's processes
-PROCESSES = ("composed", "simulator", "teacher", "learner", "critic", "recorder", "experiment")
+NODES = ("simulator", "teacher", "learner", "critic", "recorder")
 GRAPHS = {"composed": [], "separate": ["--separate"]}  # the run's options
+PROCESSES = {"composed": ("simulator+teacher+learner", "critic+recorder", "experiment"),
+             "separate": (*NODES, "experiment")}
 
 
 def cpu_seconds(pid: int) -> float | None:
@@ -52,7 +54,8 @@ def cpu_seconds(pid: int) -> float | None:
 
 
 def children(pid: int) -> dict[str, int]:
-    """The graph's node processes (children of pid), by the name of their executable."""
+    """The graph's node processes (children of pid), by the name of their executable, or of
+    their nodes joined by + for `composed`."""
     found = {}
     for entry in Path("/proc").iterdir():
         if not entry.name.isdigit():
@@ -64,10 +67,13 @@ def children(pid: int) -> dict[str, int]:
             continue
         if ppid != pid:
             continue
-        # `python3 <prefix>/lib/<package>/<executable> --ros-args ...`: the executable's name.
-        names = [Path(arg.decode()).name for arg in argv[:2]]
-        name = next((n for n in names if n in PROCESSES), None)
-        if name is not None:
+        # `python3 <prefix>/lib/<package>/<executable> [nodes] --ros-args ...`
+        words = [Path(arg.decode()).name for arg in argv]
+        if "composed" in words[:2]:
+            start = words.index("composed") + 1
+            end = words.index("--ros-args") if "--ros-args" in words else len(words)
+            found["+".join(words[start:end])] = int(entry.name)
+        elif name := next((n for n in words[:2] if n in NODES), None):
             found[name] = int(entry.name)
     return found
 
@@ -122,7 +128,7 @@ def ros_run(runs: Path, name: str, graph: str, conditions: int,
     """One run through the graph: (simulated s, steps, loop wall s, CPU s per step by process)."""
     directory = runs / name
     arguments = ["--mode", "ros", "--conditions", str(conditions), *GRAPHS[graph]]
-    expected = len(PROCESSES) - (3 if graph == "composed" else 1)
+    expected = len(PROCESSES[graph]) - 1
     process = subprocess.Popen(experiment(arguments, runs, name, env), env=env, cwd=REPO,
                                stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
     samples: list[Sample] = []
@@ -172,8 +178,8 @@ def bench_ros(runs: Path, repeats: int, conditions: int, graphs: list[str], env:
         print(f"  {graph}: RTF {statistics.median(rtfs[graph]):.1f}x [{min(rtfs[graph]):.1f} .. "
               f"{max(rtfs[graph]):.1f}] (goal: at least 50), episode loop {wall:.1f} s = "
               f"{wall / steps * 1e3:.2f} ms wall/step")
-        per_node = {node: statistics.median(c[node] * 1e3 for c in cpus[graph]) for node in PROCESSES
-                    if all(node in c for c in cpus[graph])}
+        per_node = {node: statistics.median(c[node] * 1e3 for c in cpus[graph])
+                    for node in PROCESSES[graph] if all(node in c for c in cpus[graph])}
         print("    CPU ms per simulated step: "
               + ", ".join(f"{node} {ms:.2f}" for node, ms in per_node.items())
               + f"; all {sum(per_node.values()):.2f}")

@@ -1,9 +1,10 @@
-"""`composed`: the simulator, the teacher and the learner in one process, as the experiment runs
-them. Each keeps its own name and the parameters of its own section and -p node:name:=value;
-together they run an episode in lockstep, the teacher driving; Ctrl-C ends the process cleanly.
-A command line naming no node, an unknown one, one twice, or one the process cannot serve is
-refused before anything starts; a node that cannot start ends the process with its reason.
-(The whole protocol through it, against headless: test_experiment_graph.)"""
+"""`composed`: several nodes in one process, as the experiment runs them. The simulator, the
+teacher and the learner each keep their own name and the parameters of their own section and
+-p node:name:=value, and together run an episode in lockstep, the teacher driving. The critic
+with the recorder: the critic answers, the recorder records, and Ctrl-C ends the process cleanly
+with the bag finished. A command line naming no node, an unknown one, one twice, or the critic
+with the learner is refused before anything starts; a node that cannot start ends the process
+with its reason. (The whole protocol through both, against headless: test_experiment_graph.)"""
 
 from __future__ import annotations
 
@@ -11,15 +12,18 @@ import subprocess
 from pathlib import Path
 
 import pytest
+import yaml
 from lfd_experiment.graph import executable_path, node_process
 from lfd_learner.nodes import EVENT_QOS
 from lfd_learner.parameter_file import installed_config
 from rcl_interfaces.srv import GetParameters
 from rclpy.parameter import parameter_value_to_python
 from ros_helpers import call_service, spinning_node, wait_for
+from rosbags.highlevel import AnyReader
+from std_msgs.msg import String
 
 from lfd_msgs.msg import EpisodeEvent
-from lfd_msgs.srv import Reset
+from lfd_msgs.srv import ListEpisodes, Reset
 
 TIMEOUT = 60.0
 COMPOSED = str(executable_path("lfd_experiment", "composed"))
@@ -58,16 +62,56 @@ def test_three_nodes_in_one_process_run_an_episode_with_their_own_parameters(tmp
     assert code == 0, process.log_path.read_text()
 
 
+def test_the_critic_and_the_recorder_in_one_process_answer_record_and_finish_the_bag(tmp_path: Path) -> None:
+    bag = tmp_path / "bag"
+    process = node_process("lfd_experiment", "composed", log_dir=tmp_path,
+                           arguments=["critic", "recorder", "--ros-args", "-p", f"recorder:output:={bag}",
+                                      "-p", f"critic:episode_dir:={tmp_path / 'episodes'}",
+                                      "-p", f"critic:critique_log:={tmp_path / 'critiques.jsonl'}"]).start()
+    try:
+        with spinning_node("composed_test") as node:
+            answer = call_service(node.create_client(ListEpisodes, "/critic/list_episodes"),
+                                  ListEpisodes.Request(), TIMEOUT)
+            assert list(answer.episodes) == []
+            publisher = node.create_publisher(String, "composed_test", 10)
+            assert wait_for(lambda: "recording /composed_test" in process.log_path.read_text(), TIMEOUT), \
+                process.log_path.read_text()
+            assert wait_for(lambda: publisher.get_subscription_count() > 0, TIMEOUT)
+            for k in range(5):
+                publisher.publish(String(data=f"m{k}"))
+            assert wait_for(lambda: flushed(bag, "/composed_test") == 5, TIMEOUT), \
+                process.log_path.read_text()
+        process.check_running()
+    finally:
+        code = process.stop()
+    assert code == 0, process.log_path.read_text()
+    with AnyReader([bag]) as reader:  # the bag finished, read by rosbags
+        assert [reader.deserialize(data, connection.msgtype).data for connection, _, data in reader.messages()
+                if connection.topic == "/composed_test"] == [f"m{k}" for k in range(5)]
+
+
+def flushed(bag: Path, topic: str) -> int:
+    """How many messages on topic the recorder has flushed, by its metadata.yaml."""
+    if not (bag / "metadata.yaml").exists():
+        return 0
+    info = yaml.safe_load((bag / "metadata.yaml").read_text())["rosbag2_bagfile_information"]
+    return sum(t["message_count"] for t in info["topics_with_message_count"]
+               if t["topic_metadata"]["name"] == topic)
+
+
 @pytest.mark.parametrize(("names", "problem"), [
     ([], "no node named"),
-    (["simulator", "critic"], "unknown node 'critic'"),
+    (["simulator", "scene"], "unknown node 'scene'"),
     (["learner", "learner"], "a node named twice"),
+    (["learner", "critic"],
+     "the critic and the learner cannot share a process (the critic waits for its answers)"),
 ])
-def test_a_command_line_without_a_node_it_can_serve_is_refused(names: list[str], problem: str) -> None:
+def test_a_command_line_without_nodes_it_can_serve_is_refused(names: list[str], problem: str) -> None:
     result = subprocess.run([COMPOSED, *names, "--ros-args", "-p", "kappa:=0.2"], capture_output=True,
                             text=True, timeout=TIMEOUT)
     assert result.returncode == 2
-    assert result.stderr == f"composed: error: {problem}; name each once, of simulator, teacher, learner\n"
+    assert result.stderr == (f"composed: error: {problem}; name each once, of simulator, teacher, learner, "
+                             "critic, recorder\n")
 
 
 def test_a_node_that_cannot_start_ends_the_process_with_its_reason() -> None:

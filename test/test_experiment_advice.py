@@ -5,8 +5,9 @@ origin the method makes; `offline rebuild` gives that memory from the bag. One m
 way an operator is taken (credit: the learner's datapoints advised; execute: the repeat executes
 it and its steps become datapoints), with fewer neighbours than the study's methods so that a
 short run already advises and approves. The graph of one method runs each node in a process of
-its own (`experiment run --separate`), the other's as the experiment runs it by default, with
-the simulator, teacher and learner composed in one process: both give the headless memory."""
+its own (`experiment run --separate`), the other's as the experiment runs it by default, in two
+(the simulator, teacher and learner composed, and the critic with the recorder): both give the
+headless memory."""
 
 from __future__ import annotations
 
@@ -74,8 +75,9 @@ def test_the_graph_and_headless_give_the_same_memory_and_episodes(runs: tuple[st
 
 def test_the_graph_placed_its_nodes_as_asked(runs: tuple[str, Path, Path]) -> None:
     method, ros, _ = runs
-    chain = ["learner", "simulator", "teacher"] if method in SEPARATE else ["composed"]
-    assert sorted(p.stem for p in (ros / "logs").glob("*.log")) == sorted([*chain, "critic", "recorder"])
+    processes = ["simulator", "teacher", "learner", "critic", "recorder"] if method in SEPARATE \
+        else ["simulator+teacher+learner", "critic+recorder"]
+    assert sorted(p.stem for p in (ros / "logs").glob("*.log")) == sorted(processes)
 
 
 def test_the_memory_holds_what_the_method_makes(runs: tuple[str, Path, Path]) -> None:

@@ -117,8 +117,11 @@ class Recorder(Node):
                               choices=tuple(Compression))
         chunk_size = declare(self, "chunk_size", DEFAULT_CHUNK_SIZE, "message bytes per MCAP chunk",
                              at_least=1)
-        self._take_period = declare(self, "take_period", 0.005, "s between takes of the waiting "
-                                    "messages", above=0.0)
+        self.take_period = declare(self, "take_period", 0.005, "s between takes of the waiting "
+                                   "messages", above=0.0)
+        # Composed with other nodes (nodes.spin_nodes), it takes every take_period, idle or not:
+        # a take later than that would give the first messages after a pause later log times.
+        self.idle_take_period = self.take_period
         self._use_sim_time = self.get_parameter("use_sim_time").value
         # The log time: the node's clock when a message is taken. Without sim time that is the
         # system clock, which time.time_ns reads in well under a microsecond (rclpy's
@@ -153,9 +156,14 @@ class Recorder(Node):
         take_period, so that one wake-up takes many (module docstring)."""
         if not self._inbox.wait(timeout):
             return
-        time.sleep(max(0.0, self._taken_ns + self._take_period * 1e9 - time.monotonic_ns()) / 1e9)
+        time.sleep(max(0.0, self._taken_ns + self.take_period * 1e9 - time.monotonic_ns()) / 1e9)
+        self.take()
+
+    def take(self) -> bool:
+        """Write the messages waiting (nodes.TakesInBatches); whether there were any."""
         self._taken_ns = time.monotonic_ns()
-        for index, count in self._inbox.take().items():
+        taken = self._inbox.take()
+        for index, count in taken.items():
             handler = self._handlers.get(index)
             if handler is not None and count >= self._depth:
                 handler.full += 1
@@ -164,17 +172,19 @@ class Recorder(Node):
                     "fell behind and may have lost messages",
                     throttle_duration_sec=5.0,
                 )
+        return bool(taken)
 
     def _on_clock(self, data: bytes, _: dict[str, Any]) -> None:
         stamp_ns = stamp_from_cdr(data)
         self._sim_ns = stamp_ns if stamp_ns is not None else to_ns(deserialize_message(data, ClockMsg).clock)
 
     def destroy_node(self) -> None:
+        """No more messages, then the bag finished (summary, indexes, final metadata.yaml)."""
         self._inbox.destroy()
         super().destroy_node()
+        self._close()
 
-    def close(self) -> None:
-        """Finish the bag (summary, indexes, final metadata.yaml), once the node is destroyed."""
+    def _close(self) -> None:
         self._writer.close()
         self.get_logger().info(
             f"wrote {self._writer.message_count} messages on {len(self._recorded)} topics "
@@ -272,8 +282,7 @@ def main(args: list[str] | None = None) -> None:
             raise
     finally:
         executor.shutdown()
-        recorder.destroy_node()  # no more messages, and no log to /rosout after a shutdown
-        recorder.close()
+        recorder.destroy_node()  # before the shutdown: no log to /rosout after it
         rclpy.try_shutdown()
 
 

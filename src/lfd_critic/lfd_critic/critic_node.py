@@ -54,7 +54,7 @@ from geometry_msgs.msg import PoseStamped
 from lfd_learner.inbox import Inbox
 from lfd_learner.learner import NOT_ENDED
 from lfd_learner.messages import to_time
-from lfd_learner.nodes import EVENT_QOS, spin
+from lfd_learner.nodes import EVENT_QOS, IDLE_TAKE_PERIOD, spin
 from lfd_learner.operators import Advice
 from lfd_learner.parameters import declare, path_parameter
 from lfd_learner.serialized import ball_from_data, decision_from_data, odometry_from_data
@@ -170,6 +170,7 @@ class CriticNode(Node):
         self.log = CritiqueLog(path_parameter(self, "critique_log"))
         self.take_period = declare(self, "take_period", 0.005, "s of wall time between takes "
                                    "of the odom, ball and lfd/decision messages waiting", above=0.0)
+        self.idle_take_period = IDLE_TAKE_PERIOD  # it takes what waits before each answer anyway
         inputs = QoSProfile(depth=depth, reliability=ReliabilityPolicy.RELIABLE)
         self.create_subscription(EpisodeEvent, "lfd/episode", self._on_episode, EVENT_QOS)
         # The per-step messages are taken in batches (module docstring), and read from their

@@ -1,8 +1,9 @@
 """The protocol's Graph through the ROS graph: the simulator in lockstep, the teacher, the
 learner, the critic and the recorder as processes (started as `ros2 run` would), driven over
-their services like a person at the command line would drive them. The simulator, the teacher
-and the learner, the lockstep chain, share one process (`composed`, composed.py) unless the
-graph is made with separate=True.
+their services like a person at the command line would drive them. Unless the graph is made
+with separate=True, the nodes share two processes (`composed`, composed.py): the simulator, the
+teacher and the learner, the lockstep chain, and the critic with the recorder, which read the
+chain's topics. A process is named for its nodes (its log: logs/critic+recorder.log).
 
 An episode: /simulator/reset, wait for its END on lfd/episode; after a demonstration, wait
 until the learner's lfd/memory says it holds it. The record of a critique execution is fetched
@@ -40,7 +41,9 @@ from lfd_experiment.graph import (
 from lfd_msgs.msg import EpisodeEvent, MemoryStatus
 from lfd_msgs.srv import Approve, Critique, GetEpisode, Reset
 
-CHAIN = (("lfd_sim", "simulator"), ("lfd_sim", "teacher"), ("lfd_learner", "learner"))
+NODES = {"simulator": "lfd_sim", "teacher": "lfd_sim", "learner": "lfd_learner", "critic": "lfd_critic",
+         "recorder": "lfd_bag"}  # each node's package
+COMPOSED = (("simulator", "teacher", "learner"), ("critic", "recorder"))  # the nodes of each process
 TIMEOUT = 30.0  # s of wall time any one step of the protocol may take before the run fails
 
 
@@ -55,21 +58,19 @@ class RosGraph:
         self._operator_update = learner["operator_update"]
         self._synthesising = False
         self._processes: list[NodeProcess] = []
-        arguments = ros_arguments([parameters])
-        if separate:
-            for package, executable in CHAIN:
-                self._processes.append(node_process(package, executable, arguments=arguments,
-                                                    log_dir=logs))
-        else:
-            self._processes.append(node_process(
-                "lfd_experiment", "composed", log_dir=logs,
-                arguments=[executable for _, executable in CHAIN] + arguments))
-        self._processes.append(node_process("lfd_critic", "critic", arguments=arguments, log_dir=logs))
-        if record:
-            self._processes.append(node_process(
-                "lfd_bag", "recorder", log_dir=logs,
-                arguments=ros_arguments([parameters], {"output": str(directory / "bag")},
-                                        node_name="recorder")))
+        names = [name for name in NODES if record or name != "recorder"]
+        groups = [[name] for name in names] if separate else \
+            [[name for name in group if name in names] for group in COMPOSED]
+        for group in groups:
+            arguments = ros_arguments([parameters], {"output": str(directory / "bag")},
+                                      node_name="recorder") if "recorder" in group else \
+                ros_arguments([parameters])
+            if len(group) == 1:
+                process = node_process(NODES[group[0]], group[0], arguments=arguments, log_dir=logs)
+            else:
+                process = node_process("lfd_experiment", "composed", arguments=[*group, *arguments],
+                                       log_dir=logs, name="+".join(group))
+            self._processes.append(process)
         for process in self._processes:
             process.start()
         # Ctrl-C is the run's to handle (a KeyboardInterrupt between episodes, then close()):
@@ -189,7 +190,7 @@ class RosGraph:
 
     def close(self) -> None:
         """Stop the nodes (the recorder last, so that it closes the bag with everything)."""
-        for process in sorted(self._processes, key=lambda p: p.name == "recorder"):
+        for process in sorted(self._processes, key=lambda p: "recorder" in p.name.split("+")):
             process.stop(timeout=10.0)
         self._executor.shutdown()
         self.node.destroy_node()

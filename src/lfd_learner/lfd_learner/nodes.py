@@ -60,7 +60,7 @@ VIEW_QOS = QoSProfile(depth=10, reliability=ReliabilityPolicy.BEST_EFFORT)
 REPLAY_CLOCK_QOS = QoSProfile(depth=1, reliability=ReliabilityPolicy.BEST_EFFORT)
 
 
-_IDLE_TAKE_PERIOD = 0.1  # s: an inbox's queues hold far more than this of a lockstep run
+IDLE_TAKE_PERIOD = 0.1  # s: an inbox's queues hold far more than this of a lockstep run
 
 # What a node refuses to start on: bad parameters, ROS arguments (RCLError from rclpy.init),
 # names or files (a memory file that is not one, a missing initial-conditions file).
@@ -72,6 +72,7 @@ class TakesInBatches(Protocol):
     """A node that takes messages of its own in batches (an Inbox, lfd_learner/inbox.py)."""
 
     take_period: float  # s between takes while messages come
+    idle_take_period: float  # s to the next take after one that found none
 
     def take(self) -> bool:
         """Take the messages waiting; whether there were any."""
@@ -105,16 +106,17 @@ def spin(node_factory: Callable[[], Node], args: list[str] | None = None,
 
 
 def spin_nodes(node_factories: Sequence[Callable[[], Node]], args: list[str] | None = None,
-               executor_type: Callable[[], Executor] = EventsExecutor) -> None:
+               executor_type: Callable[[], Executor] = EventsExecutor,
+               startup_errors: tuple[type[Exception], ...] = ()) -> None:
     """main() of a process of nodes: init, make the nodes, spin them in one executor until Ctrl-C
-    or shutdown, clean up (ros2/examples style); a node that cannot start (STARTUP_ERRORS) says
-    why in one line and the process exits with status 1.
+    or shutdown, clean up (ros2/examples style); a node that cannot start (STARTUP_ERRORS, or
+    startup_errors of its own) says why in one line and the process exits with status 1.
 
     The events executor halves the per-step cost of the lockstep graph (bench/); in rclpy 7.1
     it completes no client futures, so a node that awaits its calls' answers in callbacks
     takes rclpy's SingleThreadedExecutor (executor_type). A node that takes messages in
     batches (TakesInBatches) takes them every take_period between the executor's callbacks, or
-    after _IDLE_TAKE_PERIOD when the last take found none."""
+    after its idle_take_period when the last take found none."""
     nodes: list[Node] = []
     try:
         init(args)
@@ -123,7 +125,7 @@ def spin_nodes(node_factories: Sequence[Callable[[], Node]], args: list[str] | N
     except KeyboardInterrupt:
         _destroy(nodes)
         return
-    except STARTUP_ERRORS as error:
+    except (*STARTUP_ERRORS, *startup_errors) as error:
         _destroy(nodes)
         exit_with_error(error)
     try:
@@ -142,9 +144,13 @@ def spin_nodes(node_factories: Sequence[Callable[[], Node]], args: list[str] | N
             for node in batched:
                 if time.monotonic() >= due[id(node)]:
                     due[id(node)] = time.monotonic() + (node.take_period if node.take()
-                                                        else _IDLE_TAKE_PERIOD)
+                                                        else node.idle_take_period)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
+    except _rclpy.RCLError:
+        # A shutdown between the check of the context and a take ends in this error.
+        if rclpy.ok():
+            raise
     finally:
         _destroy(nodes)
 
