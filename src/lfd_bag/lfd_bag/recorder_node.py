@@ -29,10 +29,11 @@ executor: once a message waits it takes every waiting message of every topic, to
 at most once per take_period; an executor woke the node and ran a callback for each message,
 which cost several times the writing (bench/bench_experiment.py). Timers and parameter services
 are served between takes. Composed with other nodes in one process (`composed critic recorder`,
-lfd_experiment/composed.py), it takes every take_period whether or not a message waits. A take that finds a whole queue's worth waiting has found the queue
-full, the recorder behind (a KEEP_LAST queue drops its oldest message then, and neither DDS nor
-rclpy says so; Fast DDS raises no message-lost event for it): that is counted and logged, as
-messages may have been lost.
+lfd_experiment/composed.py), it takes every take_period whether or not a message waits. A take
+that finds a whole queue's worth waiting has found the queue full, the recorder behind (a
+KEEP_LAST queue drops its oldest message then, and neither DDS nor rclpy says so; Fast DDS
+raises no message-lost event for it): that is counted and logged, as messages may have been
+lost.
 
 Times: ``log_time`` is the node's clock when the recorder takes the message (sim time with
 use_sim_time, like rosbag2, which then waits for /clock to start as this node does: the newest
