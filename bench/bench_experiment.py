@@ -128,7 +128,7 @@ def ros_run(runs: Path, name: str, graph: str, conditions: int,
     """One run through the graph: (simulated s, steps, loop wall s, CPU s per step by process)."""
     directory = runs / name
     arguments = ["--mode", "ros", "--conditions", str(conditions), *GRAPHS[graph]]
-    expected = len(PROCESSES[graph]) - 1
+    expected = len(PROCESSES[graph])  # the experiment's own among them
     process = subprocess.Popen(experiment(arguments, runs, name, env), env=env, cwd=REPO,
                                stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
     samples: list[Sample] = []
