@@ -4,8 +4,8 @@
    episode loop (report.json run.wall_time_s) and of the whole command, and the CPU seconds of
    the command; median and range over repeats. Goal: one seed in at most 10 s.
 2. Through the graph (`experiment run --mode ros --conditions N`, everything recorded), as the
-   experiment runs it (two processes: the simulator, teacher and learner composed, and the
-   critic with the recorder) and with `--separate` (each node in a process of its own), the two
+   experiment runs it (two processes: the simulator with the learner, and the teacher, the
+   critic and the recorder) and with `--separate` (each node in a process of its own), the two
    alternating: the real-time factor of the episode loop = simulated s of all episodes
    (episodes.jsonl durations) / run.wall_time_s, and the CPU each process of the graph (named
    for its nodes, and the experiment's own process) spends per simulated step,
@@ -40,7 +40,7 @@ REPO = Path(__file__).resolve().parents[1]
 POLL = 0.05  # s between looks at the graph's processes
 NODES = ("simulator", "teacher", "learner", "critic", "recorder")
 GRAPHS = {"composed": [], "separate": ["--separate"]}  # the run's options
-PROCESSES = {"composed": ("simulator+teacher+learner", "critic+recorder", "experiment"),
+PROCESSES = {"composed": ("simulator+learner", "teacher+critic+recorder", "experiment"),
              "separate": (*NODES, "experiment")}
 
 

@@ -6,7 +6,7 @@ way an operator is taken (credit: the learner's datapoints advised; execute: the
 it and its steps become datapoints), with fewer neighbours than the study's methods so that a
 short run already advises and approves. The graph of one method runs each node in a process of
 its own (`experiment run --separate`), the other's as the experiment runs it by default, in two
-(the simulator, teacher and learner composed, and the critic with the recorder): both give the
+(the simulator with the learner, and the teacher, the critic and the recorder): both give the
 headless memory."""
 
 from __future__ import annotations
@@ -76,7 +76,7 @@ def test_the_graph_and_headless_give_the_same_memory_and_episodes(runs: tuple[st
 def test_the_graph_placed_its_nodes_as_asked(runs: tuple[str, Path, Path]) -> None:
     method, ros, _ = runs
     processes = ["simulator", "teacher", "learner", "critic", "recorder"] if method in SEPARATE \
-        else ["simulator+teacher+learner", "critic+recorder"]
+        else ["simulator+learner", "teacher+critic+recorder"]
     assert sorted(p.stem for p in (ros / "logs").glob("*.log")) == sorted(processes)
 
 

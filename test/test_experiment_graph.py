@@ -120,7 +120,7 @@ def test_ctrl_c_stops_the_run_cleanly_and_keeps_what_was_done(tmp_path: Path, si
 def test_the_nodes_of_a_killed_run_stop_with_it(tmp_path: Path) -> None:
     """Issue 13: after a kill -9 of `experiment run` its five nodes ran on, on the DDS domain of
     the next run. They stop with it (a parent-death signal), the recorder closing its bag. The
-    five are in two processes: the simulator, teacher and learner composed, and the critic with
+    five are in two processes: the simulator with the learner, and the teacher, the critic and
     the recorder."""
     process = started_run(tmp_path, 3)
     try:
@@ -136,7 +136,7 @@ def test_the_nodes_of_a_killed_run_stop_with_it(tmp_path: Path) -> None:
         subprocess.run(["pkill", "-KILL", "-f", str(tmp_path)])
     assert leftover == "", f"nodes of the killed run still running: {leftover}"
     # The recorder closed its bag (a loaded machine may have kept it some episodes behind).
-    assert "wrote " in (tmp_path / "cut" / "logs" / "critic+recorder.log").read_text()
+    assert "wrote " in (tmp_path / "cut" / "logs" / "teacher+critic+recorder.log").read_text()
     bag = read_messages(tmp_path / "cut" / "bag", topics=["/lfd/episode"])
     assert [m for m in bag if m.message.event == 1]
 

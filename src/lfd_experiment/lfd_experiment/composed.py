@@ -1,14 +1,14 @@
 """Several of the graph's nodes in one process, spun by one events executor (the rclpy way of
 composing nodes, as ros2/examples' examples_rclpy_executors/composed.py does):
 
-    ros2 run lfd_experiment composed simulator teacher learner --ros-args --params-file lfd.yaml
-    ros2 run lfd_experiment composed critic recorder --ros-args --params-file lfd.yaml
+    ros2 run lfd_experiment composed simulator learner --ros-args --params-file lfd.yaml
+    ros2 run lfd_experiment composed teacher critic recorder --ros-args --params-file lfd.yaml
 
 Each node is the one its own executable runs, with its own name, parameters, topics and
 services; their messages to each other still go over DDS, delivered within the process. The
-experiment runs the lockstep chain (simulator -> driver -> simulator) this way, so that a step
-waits for no other process, and the critic with the recorder, so that the chain's messages go
-to one process of readers instead of two (bench/bench_experiment.py).
+experiment runs its nodes in those two processes: the lockstep chain of most steps (simulator
+-> learner -> simulator) then waits for no other process, and the chain's messages go to one
+process of readers instead of three (bench/bench_experiment.py).
 
 The critic and the learner cannot share a process: the critic's critique callback waits for
 the learner's answer, which a learner spun by the same executor could not give. The recorder,

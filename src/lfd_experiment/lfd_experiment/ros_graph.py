@@ -1,9 +1,10 @@
 """The protocol's Graph through the ROS graph: the simulator in lockstep, the teacher, the
 learner, the critic and the recorder as processes (started as `ros2 run` would), driven over
 their services like a person at the command line would drive them. Unless the graph is made
-with separate=True, the nodes share two processes (`composed`, composed.py): the simulator, the
-teacher and the learner, the lockstep chain, and the critic with the recorder, which read the
-chain's topics. A process is named for its nodes (its log: logs/critic+recorder.log).
+with separate=True, the nodes share two processes (`composed`, composed.py): the simulator and
+the learner, the lockstep chain of most steps, and the teacher, the critic and the recorder,
+which read the chain's topics (the teacher drives in under a fifth of the steps). A process is
+named for its nodes (its log: logs/teacher+critic+recorder.log).
 
 An episode: /simulator/reset, wait for its END on lfd/episode; after a demonstration, wait
 until the learner's lfd/memory says it holds it. The record of a critique execution is fetched
@@ -43,7 +44,7 @@ from lfd_msgs.srv import Approve, Critique, GetEpisode, Reset
 
 NODES = {"simulator": "lfd_sim", "teacher": "lfd_sim", "learner": "lfd_learner", "critic": "lfd_critic",
          "recorder": "lfd_bag"}  # each node's package
-COMPOSED = (("simulator", "teacher", "learner"), ("critic", "recorder"))  # the nodes of each process
+COMPOSED = (("simulator", "learner"), ("teacher", "critic", "recorder"))  # the nodes of each process
 TIMEOUT = 30.0  # s of wall time any one step of the protocol may take before the run fails
 
 
