@@ -28,7 +28,7 @@ The recorded topics' subscriptions are taken by the node itself (lfd_learner/inb
 executor: once a message waits it takes every waiting message of every topic, topic by topic,
 at most once per take_period; an executor woke the node and ran a callback for each message,
 which cost several times the writing (bench/bench_experiment.py). Timers and parameter services
-are served between takes. Composed with other nodes in one process (`composed critic recorder`,
+are served between takes. Composed with other nodes in one process (`composed ... recorder`,
 lfd_experiment/composed.py), it takes every take_period whether or not a message waits. A take
 that finds a whole queue's worth waiting has found the queue full, the recorder behind (a
 KEEP_LAST queue drops its oldest message then, and neither DDS nor rclpy says so; Fast DDS

@@ -330,8 +330,8 @@ def main(argv: Sequence[str] | None = None) -> int:
     run.add_argument("--seed", type=int, help="draw new condition sets and round order with this seed")
     run.add_argument("--no-bag", action="store_true", help="ros mode: do not record")
     run.add_argument("--separate", action="store_true",
-                     help="ros mode: the simulator, teacher and learner each in a process of its own "
-                          "(default: one process, `composed`)")
+                     help="ros mode: each node in a process of its own (default: two processes of "
+                          "several nodes, `composed`)")
     run.set_defaults(handler=command_run)
     sweep = commands.add_parser("sweep", parents=[common, one, many], help="headless runs over seeds")
     sweep.set_defaults(handler=command_sweep, no_bag=True, mode="headless", seed=None, separate=False)

@@ -44,7 +44,7 @@ class RunSpec:
     conditions: int = 0  # only the first N conditions of each set (0: all)
     mode: str = "headless"  # or "ros"
     record: bool = True  # ros: record a bag
-    separate: bool = False  # ros: the simulator, teacher and learner each in a process of its own
+    separate: bool = False  # ros: each node in a process of its own (ros_graph.py)
 
 
 @dataclass(frozen=True)
