@@ -12,6 +12,10 @@
    participant must use the transport the nodes use).
 4. --profile: the same lockstep run once more with both nodes under cProfile; the functions
    that take the most time, per simulated step.
+5. Publishing a step's Odometry and Decision (lockstep QoS) to a reader in another process:
+   as message classes, refilled (as the nodes published them before), and as bytes
+   (lfd_learner.messages, as they publish them now); median us a message, building it
+   included, and the ratio.
 
 Run from the workspace root after `source install/setup.bash`:
 
@@ -23,6 +27,7 @@ It uses ROS_DOMAIN_ID (default 111) and localhost-only discovery.
 from __future__ import annotations
 
 import argparse
+import contextlib
 import json
 import os
 import pstats
@@ -35,18 +40,22 @@ import time
 from collections.abc import Callable
 from pathlib import Path
 
+import numpy as np
 import rclpy
 from lfd_experiment.graph import NodeProcess, executable_path, node_process, ros_arguments
 from lfd_learner.command import Command
-from lfd_learner.controller import Controller
-from lfd_learner.nodes import EVENT_QOS
+from lfd_learner.controller import Controller, Step
+from lfd_learner.geometry import quaternion_from_yaw
+from lfd_learner.messages import decision_cdr, decision_msg, odometry_cdr, set_time
+from lfd_learner.nodes import EVENT_QOS, STATE_LOCKSTEP_QOS
 from lfd_learner.parameter_file import node_parameters
 from lfd_sim.initial_conditions import load
 from lfd_sim.teacher import TeacherPolicy, TeacherRules
 from lfd_sim.world import InitialCondition, Outcome, World, WorldConfig, measured_inputs
-from rclpy.executors import SingleThreadedExecutor
+from nav_msgs.msg import Odometry as OdometryMsg
+from rclpy.executors import ExternalShutdownException, SingleThreadedExecutor
 
-from lfd_msgs.msg import EpisodeEvent
+from lfd_msgs.msg import Decision, EpisodeEvent
 from lfd_msgs.srv import Reset
 
 REPO = Path(__file__).resolve().parents[1]
@@ -274,9 +283,81 @@ def bench_profile(episodes: int, top: int) -> None:
                       f"{calls / steps:5.1f} calls  {function} ({where})")
 
 
+PUBLISHED = {"bench/odom": OdometryMsg, "bench/decision": Decision}  # the topics of 5.
+
+
+def subscribe() -> None:
+    """The reader of 5., in a process of its own, until SIGINT."""
+    rclpy.init()
+    node = rclpy.create_node("bench_reader")
+    for topic, msg_type in PUBLISHED.items():
+        node.create_subscription(msg_type, topic, lambda _: None, STATE_LOCKSTEP_QOS, raw=True)
+    with contextlib.suppress(KeyboardInterrupt, ExternalShutdownException):
+        rclpy.spin(node)
+
+
+def bench_publish(repeats: int, count: int = 2000) -> None:
+    reader = subprocess.Popen([sys.executable, __file__, "subscribe"])
+    rclpy.init()
+    node = rclpy.create_node("bench_writer")
+    try:
+        publishers = {topic: node.create_publisher(msg_type, topic, STATE_LOCKSTEP_QOS)
+                      for topic, msg_type in PUBLISHED.items()}
+        deadline = time.monotonic() + TIMEOUT
+        while any(p.get_subscription_count() < 1 for p in publishers.values()):
+            if time.monotonic() > deadline:
+                raise SystemExit("bench: the reader did not appear")
+            time.sleep(0.05)
+        time.sleep(1.0)
+        odometry, decision = OdometryMsg(), Decision()
+        odometry.header.frame_id, odometry.child_frame_id = "odom", "base_link"
+        step = Step(0, 0, np.arange(6.0), Command(0.5, 0.1), (12, 345), (0.2, 0.3))
+
+        def odometry_classes(k: int) -> None:
+            set_time(odometry.header.stamp, k)
+            pose = odometry.pose.pose
+            pose.position.x, pose.position.y = 1.0, 2.0
+            o = pose.orientation
+            o.x, o.y, o.z, o.w = quaternion_from_yaw(0.5)
+            odometry.twist.twist.linear.x, odometry.twist.twist.angular.z = 0.5, 0.1
+            publishers["bench/odom"].publish(odometry)
+
+        ways: dict[str, dict[str, Callable[[int], None]]] = {
+            "Odometry": {
+                "classes": odometry_classes,
+                "bytes": lambda k: publishers["bench/odom"].publish(
+                    odometry_cdr(k, "odom", "base_link", 1.0, 2.0, 0.5, 0.5, 0.1))},
+            "Decision": {
+                "classes": lambda k: publishers["bench/decision"].publish(decision_msg(step, 1, k, decision)),
+                "bytes": lambda k: publishers["bench/decision"].publish(decision_cdr(step, 1, k))},
+        }
+        print(f"\npublishing to a reader in another process ({count} messages, median of {repeats}):")
+        for name, by_way in ways.items():
+            medians: dict[str, list[float]] = {way: [] for way in by_way}
+            for _ in range(repeats):
+                for way, publish in by_way.items():
+                    times = []
+                    for k in range(count):
+                        start = time.perf_counter()
+                        publish(k)
+                        end = time.perf_counter()
+                        times.append(end - start)
+                        while time.perf_counter() < end + 0.0002:
+                            pass  # a busy process's pace (a sleep would idle the core and cool it)
+                    medians[way].append(statistics.median(times) * 1e6)
+            classes, raw = (statistics.median(medians[way]) for way in ("classes", "bytes"))
+            print(f"  {name:9s} as message classes {classes:5.1f} us, as bytes {raw:5.1f} us "
+                  f"(ratio {classes / raw:.2f})")
+    finally:
+        node.destroy_node()
+        rclpy.try_shutdown()
+        reader.send_signal(signal.SIGINT)
+        reader.wait(TIMEOUT)
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("mode", nargs="?", choices=["bench", "lockstep"], default="bench")
+    parser.add_argument("mode", nargs="?", choices=["bench", "lockstep", "subscribe"], default="bench")
     parser.add_argument("--episodes", type=int, default=30)
     parser.add_argument("--repeats", type=int, default=3)
     parser.add_argument("--profile", action="store_true", help="also profile the nodes with cProfile")
@@ -289,10 +370,14 @@ def main() -> None:
     if options.mode == "lockstep":
         lockstep(options.episodes, options.repeats, options.profile_dir)
         return
+    if options.mode == "subscribe":
+        subscribe()
+        return
     print(f"load average {os.getloadavg()[0]:.1f} on {os.cpu_count()} cores")
     bench_world(options.repeats)
     bench_headless_teacher(options.repeats)
     bench_lockstep(options.episodes, options.repeats)
+    bench_publish(options.repeats)
     if options.profile:
         bench_profile(options.episodes, options.top)
 

@@ -1,5 +1,6 @@
-"""Pairing odometry and ball poses into control steps (exact and latest), ball frames, and the
-inputs, commands and decisions read from their serialized bytes."""
+"""Pairing odometry and ball poses into control steps (exact and latest), ball frames, the
+inputs, commands and decisions read from their serialized bytes, and the per-step messages
+written as bytes."""
 
 from __future__ import annotations
 
@@ -13,24 +14,30 @@ import pytest
 from geometry_msgs.msg import PoseStamped, Twist, TwistStamped
 from lfd_learner.command import Command
 from lfd_learner.controller import Step
-from lfd_learner.geometry import Pose2D
+from lfd_learner.geometry import Pose2D, quaternion_from_yaw
 from lfd_learner.inputs import BallPose, FrameError, Inputs, InputSync, Odometry, pair
 from lfd_learner.messages import (
     ball_from_cdr,
     ball_from_msg,
+    clock_cdr,
+    command_cdr,
     command_from_cdr,
     command_from_twist,
+    decision_cdr,
     decision_from_cdr,
     decision_msg,
+    odometry_cdr,
     odometry_from_cdr,
     odometry_from_msg,
+    point_pose_cdr,
     step_from_decision,
     to_time,
     twist_from_command,
 )
 from nav_msgs.msg import Odometry as OdometryMsg
-from rclpy.serialization import serialize_message
+from rclpy.serialization import deserialize_message, serialize_message
 from rosbags.typesys import Stores, get_types_from_msg, get_typestore
+from rosgraph_msgs.msg import Clock
 
 ROBOT = Pose2D(1.0, 2.0, math.pi / 2)
 DECISION_MSG = Path(__file__).resolve().parents[1] / "src" / "lfd_msgs" / "msg" / "Decision.msg"
@@ -317,3 +324,46 @@ def test_commands_and_decisions_in_other_encodings_are_left_to_rclpy() -> None:
         data = bytearray(serialize_message(msg))
         data[1] = 0x07  # XCDR2 little-endian
         assert read(bytes(data)) is None
+
+
+# The per-step messages written as bytes (the simulator's and the controllers').
+
+def test_the_messages_written_as_bytes_are_the_messages_rclpy_and_rosbags_read() -> None:
+    """Every frame-name length up to 9 puts the fields after it at every alignment; rosbags, a
+    reader nobody here wrote, reads the bytes as it reads rclpy's (whose padding bytes are left
+    as they were in memory, so that the bytes themselves differ)."""
+    store = get_typestore(Stores.ROS2_JAZZY)
+    store.register(get_types_from_msg(DECISION_MSG.read_text(), "lfd_msgs/msg/Decision"))
+
+    def same(data: bytes, msg: object, typename: str) -> None:
+        assert deserialize_message(data, type(msg)) == msg
+        ours, theirs = (bytes(store.serialize_cdr(store.deserialize_cdr(bytes(raw), typename), typename))
+                        for raw in (data, serialize_message(msg)))
+        assert ours == theirs
+
+    rng = np.random.default_rng(9)
+    for stamp in STAMPS:
+        for frame_id in FRAMES:
+            x, y, yaw, v, omega = (float(value) for value in rng.normal(size=5))
+            odometry = stamped(OdometryMsg(child_frame_id=frame_id[:3]), stamp, frame_id)
+            odometry.pose.pose.position.x, odometry.pose.pose.position.y = x, y
+            q = odometry.pose.pose.orientation
+            q.x, q.y, q.z, q.w = quaternion_from_yaw(yaw)
+            odometry.twist.twist.linear.x, odometry.twist.twist.angular.z = v, omega
+            same(odometry_cdr(stamp, frame_id, frame_id[:3], x, y, yaw, v, omega), odometry,
+                 "nav_msgs/msg/Odometry")
+            ball = stamped(PoseStamped(), stamp, frame_id)
+            ball.pose.position.x, ball.pose.position.y, ball.pose.orientation.w = x, y, 1.0
+            same(point_pose_cdr(stamp, frame_id, x, y), ball, "geometry_msgs/msg/PoseStamped")
+            command = Command(v, omega)
+            twist = stamped(TwistStamped(twist=twist_from_command(command)), stamp, frame_id)
+            same(command_cdr(command, stamp, frame_id), twist, "geometry_msgs/msg/TwistStamped")
+            for groups in (0, 1, 2, 3, 1000):
+                step = dataclasses.replace(random_step(rng, groups, stamp),
+                                           neighbours=tuple(range(1, groups % 4)),
+                                           desired=Command(*rng.normal(size=2)) if groups % 2 else None)
+                same(decision_cdr(step, 7, 2**32 - 1), decision_msg(step, 7, 2**32 - 1),
+                     "lfd_msgs/msg/Decision")
+        same(clock_cdr(stamp), Clock(clock=to_time(stamp)), "rosgraph_msgs/msg/Clock")
+    command = Command(*rng.normal(size=2))
+    same(command_cdr(command), twist_from_command(command), "geometry_msgs/msg/Twist")

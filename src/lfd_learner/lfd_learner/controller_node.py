@@ -54,11 +54,7 @@ from lfd_learner.controller import POSITION_LIMIT, Controller, InvalidObservatio
 from lfd_learner.episode_gate import Episode, EpisodeGate, Role
 from lfd_learner.inputs import BallPose, FrameError, Inputs, InputSync
 from lfd_learner.inputs import Odometry as OdometryReading
-from lfd_learner.messages import (
-    set_time,
-    set_twist,
-    to_ns,
-)
+from lfd_learner.messages import command_cdr, to_ns
 from lfd_learner.nodes import COMMAND_QOS, EVENT_QOS, INPUT_QOS, request_qos
 from lfd_learner.parameters import declare, declare_shared
 from lfd_learner.publishing import HeldPublisher
@@ -109,11 +105,6 @@ class ControllerNode(Node):
 
         self._cmd_type = TwistStamped if self.stamped_cmd else Twist
         self.cmd_publisher = HeldPublisher(self, self._cmd_type, "cmd_vel", COMMAND_QOS)
-        # One command message, refilled at every send (rclpy serializes it as it publishes):
-        # building the message objects anew took most of a step's time before the publish.
-        self._cmd = self._cmd_type()
-        if self.stamped_cmd:
-            self._cmd.header.frame_id = "base_link"
         self.create_subscription(EpisodeEvent, "lfd/episode", self._on_episode, EVENT_QOS)
         # Raw: the inputs are read from their bytes (messages.odometry_from_cdr), ten times faster
         # than rclpy builds the messages.
@@ -219,12 +210,9 @@ class ControllerNode(Node):
         self.on_step(step, episode)
 
     def send(self, command: Command, stamp_ns: int) -> None:
-        if self.stamped_cmd:
-            set_time(self._cmd.header.stamp, stamp_ns)
-            set_twist(self._cmd.twist, command)
-        else:
-            set_twist(self._cmd, command)
-        self.cmd_publisher.publish(self._cmd)
+        # As bytes (messages.command_cdr), faster than rclpy turns message classes into them.
+        self.cmd_publisher.publish(command_cdr(command, stamp_ns, "base_link") if self.stamped_cmd
+                                   else command_cdr(command))
         self._moving = command != STOP
 
     # Episodes -----------------------------------------------------------------------------

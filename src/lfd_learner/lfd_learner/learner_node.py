@@ -54,7 +54,7 @@ from lfd_learner.learner import Learner
 from lfd_learner.learner_settings import OPERATOR_UPDATES, LearnerSettings
 from lfd_learner.memory import LOOKUPS, Memory
 from lfd_learner.memory_file import MemoryFileError, load_memory, save_memory
-from lfd_learner.messages import decision_msg, set_time, to_time
+from lfd_learner.messages import decision_cdr, set_time, to_time
 from lfd_learner.nodes import COMMAND_QOS, DECISION_QOS, EVENT_QOS, STATUS_QOS, spin
 from lfd_learner.operators import OperatorError, advice_of
 from lfd_learner.parameters import Applier, declare, path_parameter
@@ -138,7 +138,6 @@ class LearnerNode(ControllerNode):
         self._marked_timer: Timer | None = None
 
         self.decision_publisher = HeldPublisher(self, Decision, "lfd/decision", DECISION_QOS)
-        self._decision = Decision()  # refilled at every step (messages.decision_msg)
         self.status_publisher = self.create_publisher(MemoryStatus, "lfd/memory", STATUS_QOS)
         # Raw: the commands on cmd_vel are decoded only when they can be a demonstration's, not
         # the learner's own at every step it drives (decoding one costs as much as sending it).
@@ -167,8 +166,7 @@ class LearnerNode(ControllerNode):
 
     def on_step(self, step: Step, episode: Episode | None) -> None:
         episode_id = episode.episode_id if episode else 0
-        self.decision_publisher.publish(decision_msg(step, episode_id, self.memory.revision,
-                                                     self._decision))
+        self.decision_publisher.publish(decision_cdr(step, episode_id, self.memory.revision))
         self.learner.record(episode_id, step)
 
     def on_episode_start(self, episode: Episode) -> None:

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import functools
 import struct
 
 import numpy as np
@@ -11,7 +12,7 @@ from nav_msgs.msg import Odometry as OdometryMsg
 
 from lfd_learner.command import Command
 from lfd_learner.controller import Step
-from lfd_learner.geometry import Pose2D, yaw_from_quaternion
+from lfd_learner.geometry import Pose2D, quaternion_from_yaw, yaw_from_quaternion
 from lfd_learner.inputs import BallPose, Odometry
 from lfd_msgs.msg import Decision
 
@@ -149,6 +150,93 @@ def decision_from_cdr(data: bytes) -> tuple[int, Step, int] | None:
                 command=command, datapoints=datapoints, distances=distances, neighbours=neighbours,
                 desired=None if desired == command else desired)
     return episode_id, step, memory_revision
+
+
+# The per-step outputs as serialized bytes, which rclpy publishes as they are: publishing an
+# Odometry or a Decision to a reader in another process took 1.3-1.9 times as long from message
+# classes, which rclpy turns into bytes, as from these, building them included
+# (bench/bench_sim.py). Plain little-endian CDR, which rclpy reads back as the same message.
+
+_LITTLE_ENDIAN = b"\x00\x01\x00\x00"  # the encapsulation header of plain little-endian CDR
+
+
+@functools.cache
+def _layout(fields: tuple[tuple[str, int], ...]) -> struct.Struct:
+    """The struct of a message that begins with a stamp (a std_msgs/Header's or a Clock's: int32
+    sec, uint32 nanosec), then fields of (struct code, count): "s" a string of count bytes with
+    its NUL, after its uint32 length; "I" (uint32) or "d" (float64) count values; "z" count
+    float64 zeros, not passed to pack. Each value is aligned to its size from the payload's
+    start; an empty array is not aligned."""
+    parts, offset = ["<4siI"], 8
+    for code, count in fields:
+        items = [("I", 1, 4), ("s", count, 1)] if code == "s" else \
+            [("x", 8 * count, 8)] if code == "z" else [(code, count, struct.calcsize(code))]
+        for item, n, size in items:
+            if n == 0:
+                continue
+            padding = -offset % size
+            parts.append(f"{padding}x{n}{item}" if padding else f"{n}{item}")
+            offset += padding + (n if item == "x" else n * size)
+    return struct.Struct("".join(parts))
+
+
+def _stamp(ns: int) -> tuple[bytes, int, int]:
+    return (_LITTLE_ENDIAN, *divmod(ns, 1_000_000_000))
+
+
+def _string(text: str) -> tuple[int, bytes]:
+    raw = text.encode() + b"\x00"
+    return len(raw), raw
+
+
+_CLOCK = _layout(())
+
+
+def clock_cdr(ns: int) -> bytes:
+    """A rosgraph_msgs/Clock at ns."""
+    return _CLOCK.pack(*_stamp(ns))
+
+
+def odometry_cdr(stamp_ns: int, frame_id: str, child_frame_id: str, x: float, y: float, yaw: float,
+                 v: float, omega: float) -> bytes:
+    """A nav_msgs/Odometry of a planar pose and twist (v, omega in child_frame_id), with
+    covariances of zero."""
+    frame, child = _string(frame_id), _string(child_frame_id)
+    layout = _layout((("s", frame[0]), ("s", child[0]), ("d", 7), ("z", 36), ("d", 6), ("z", 36)))
+    return layout.pack(*_stamp(stamp_ns), *frame, *child, x, y, 0.0, *quaternion_from_yaw(yaw), v,
+                       0.0, 0.0, 0.0, 0.0, omega)
+
+
+def point_pose_cdr(stamp_ns: int, frame_id: str, x: float, y: float) -> bytes:
+    """A geometry_msgs/PoseStamped at (x, y, 0), unrotated."""
+    frame = _string(frame_id)
+    return _layout((("s", frame[0]), ("d", 7))).pack(*_stamp(stamp_ns), *frame, x, y, 0.0, 0.0,
+                                                      0.0, 0.0, 1.0)
+
+
+_TWIST = struct.Struct("<4s6d")
+
+
+def command_cdr(command: Command, stamp_ns: int | None = None, frame_id: str = "") -> bytes:
+    """A geometry_msgs/TwistStamped of the command, or a Twist when stamp_ns is None."""
+    twist = (float(command.v), 0.0, 0.0, 0.0, 0.0, float(command.omega))
+    if stamp_ns is None:
+        return _TWIST.pack(_LITTLE_ENDIAN, *twist)
+    frame = _string(frame_id)
+    return _layout((("s", frame[0]), ("d", 6))).pack(*_stamp(stamp_ns), *frame, *twist)
+
+
+def decision_cdr(step: Step, episode_id: int, memory_revision: int) -> bytes:
+    """decision_msg(step, episode_id, memory_revision), serialized."""
+    datapoints, distances, neighbours = step.datapoints, step.distances, step.neighbours
+    layout = _layout((("s", 1), ("I", 3), ("d", 6), ("I", 1), ("I", len(datapoints)), ("I", 1),
+                      ("d", len(distances)), ("d", 6), ("I", 1), ("I", len(neighbours)), ("d", 6)))
+    command, wanted = step.command, step.wanted
+    return layout.pack(*_stamp(step.stamp_ns), 1, b"\x00", episode_id, step.index, memory_revision,
+                       *map(float, step.observation), len(datapoints), *datapoints, len(distances),
+                       *map(float, distances), float(command.v), 0.0, 0.0, 0.0, 0.0,
+                       float(command.omega), len(neighbours), *neighbours, float(wanted.v), 0.0,
+                       0.0, 0.0, 0.0, float(wanted.omega))
 
 
 def twist_from_command(command: Command) -> Twist:

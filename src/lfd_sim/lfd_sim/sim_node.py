@@ -26,8 +26,7 @@ from typing import Any
 
 from geometry_msgs.msg import PoseStamped, Twist, TwistStamped
 from lfd_learner.command import STOP, Command
-from lfd_learner.geometry import quaternion_from_yaw
-from lfd_learner.messages import set_time, to_time
+from lfd_learner.messages import clock_cdr, odometry_cdr, point_pose_cdr, to_time
 from lfd_learner.nodes import COMMAND_QOS, EVENT_QOS, STATE_LOCKSTEP_QOS, STATE_REALTIME_QOS, spin
 from lfd_learner.parameter_file import installed_config
 from lfd_learner.parameters import declare, declare_shared, path_parameter
@@ -40,7 +39,7 @@ from rosgraph_msgs.msg import Clock
 from lfd_msgs.msg import EpisodeEvent
 from lfd_msgs.srv import Reset
 from lfd_sim import initial_conditions
-from lfd_sim.dynamics import RobotState
+from lfd_sim.dynamics import BallState, RobotState
 from lfd_sim.messages import episode_event_msg, initial_condition_from_msg, initial_condition_msg
 from lfd_sim.world import (
     EpisodeInfo,
@@ -70,37 +69,6 @@ _WORLD_PARAMETERS: dict[str, tuple[float, str, dict[str, Any]]] = {
 }
 
 
-class StateMessages:
-    """The messages of a published state (odometry, ball, clock), allocated once and refilled at
-    every step. Generated message classes are slow to build in Python: building these three
-    anew took about 50 us a step, a tenth of the simulator's CPU time per lockstep step
-    (bench/bench_sim.py). rclpy serializes a message as it publishes it, so refilling is safe."""
-
-    def __init__(self, odom_frame: str, base_frame: str) -> None:
-        self.odometry = Odometry()
-        self.odometry.header.frame_id = odom_frame  # REP-105: odom -> base_link
-        self.odometry.child_frame_id = base_frame
-        self.ball = PoseStamped()
-        self.ball.header.frame_id = odom_frame
-        self.ball.pose.orientation.w = 1.0
-        self.clock = Clock()
-
-    def fill(self, state: WorldState, stamp_ns: int) -> None:
-        """Odometry (the twist in base_link) and ball of this state, stamped stamp_ns."""
-        self.fill_robot(state.robot, stamp_ns)
-        set_time(self.ball.header.stamp, stamp_ns)
-        self.ball.pose.position.x, self.ball.pose.position.y = state.ball.x, state.ball.y
-
-    def fill_robot(self, robot: RobotState, stamp_ns: int) -> None:
-        set_time(self.odometry.header.stamp, stamp_ns)
-        pose = self.odometry.pose.pose
-        pose.position.x, pose.position.y = robot.x, robot.y
-        o = pose.orientation
-        o.x, o.y, o.z, o.w = quaternion_from_yaw(robot.theta)
-        twist = self.odometry.twist.twist
-        twist.linear.x, twist.angular.z = robot.v, robot.omega
-
-
 class SimulatorNode(Node):
     def __init__(self) -> None:
         super().__init__("simulator")
@@ -126,9 +94,9 @@ class SimulatorNode(Node):
                                         apply=self._apply_cmd_timeout))
         self.reset_gap_ns = round(declare(self, "reset_gap", 1.0, "s of sim time between one "
                                           "episode's end and the next one's start", above=0.0) * 1e9)
-        odom_frame = declare(self, "odom_frame", "odom", "frame of odometry and ball poses")
-        base_frame = declare(self, "base_frame", "base_link", "the robot's frame")
-        self._messages = StateMessages(odom_frame, base_frame)
+        # REP-105: odom -> base_link
+        self.odom_frame = declare(self, "odom_frame", "odom", "frame of odometry and ball poses")
+        self.base_frame = declare(self, "base_frame", "base_link", "the robot's frame")
 
         self.episode: EpisodeInfo | None = None
         self._next_episode_id = 1
@@ -289,9 +257,8 @@ class SimulatorNode(Node):
         self._stamp_ns = stamp_ns
         if self.lockstep:
             self._publish_clock()
-        self._messages.fill(state, stamp_ns)
-        self.odom_publisher.publish(self._messages.odometry)
-        self.ball_publisher.publish(self._messages.ball)
+        self._publish_robot(state.robot, stamp_ns)
+        self._publish_ball(state.ball, stamp_ns)
 
     def _publish_rest(self, stamp_ns: int) -> None:
         """Between episodes in real time, like a base driver at rest: the robot's pose (at the
@@ -299,16 +266,24 @@ class SimulatorNode(Node):
         before the first episode). In lockstep the clock stands still between episodes, and a
         state stamped again with the last one's stamp would be taken for it: none is sent."""
         state = self.world.state
-        robot = RESTING if state is None else replace(state.robot, v=0.0, omega=0.0)
-        self._messages.fill_robot(robot, stamp_ns)
-        self.odom_publisher.publish(self._messages.odometry)
+        self._publish_robot(RESTING if state is None else replace(state.robot, v=0.0, omega=0.0),
+                            stamp_ns)
         if state is not None:
-            set_time(self._messages.ball.header.stamp, stamp_ns)
-            self.ball_publisher.publish(self._messages.ball)
+            self._publish_ball(state.ball, stamp_ns)
+
+    # The messages as bytes (lfd_learner.messages), faster than rclpy turns message classes
+    # into them.
+
+    def _publish_robot(self, robot: RobotState, stamp_ns: int) -> None:
+        """Odometry, the twist in base_link."""
+        self.odom_publisher.publish(odometry_cdr(stamp_ns, self.odom_frame, self.base_frame, robot.x,
+                                                 robot.y, robot.theta, robot.v, robot.omega))
+
+    def _publish_ball(self, ball: BallState, stamp_ns: int) -> None:
+        self.ball_publisher.publish(point_pose_cdr(stamp_ns, self.odom_frame, ball.x, ball.y))
 
     def _publish_clock(self) -> None:
-        set_time(self._messages.clock.clock, self._time_ns)
-        self.clock_publisher.publish(self._messages.clock)
+        self.clock_publisher.publish(clock_cdr(self._time_ns))
 
 
 def main(args: list[str] | None = None) -> None:
