@@ -192,7 +192,7 @@ class ControllerNode(Node):
                 return
             self.on_observation(inputs.stamp_ns, observation, episode)
             return
-        if self._stale(inputs.oldest_ns):
+        if self._stale(inputs.oldest_ns, self.get_clock().now().nanoseconds):
             return  # e.g. a backlog after a stall: not to drive on (the control tick stops the robot)
         self._acted_ns = inputs.oldest_ns
         self._stopped = False
@@ -263,18 +263,18 @@ class ControllerNode(Node):
                 self._on_inputs(inputs)
         now_ns = self.get_clock().now().nanoseconds
         if role is Role.DRIVE and (self.episode is None or self.episode.begun):  # None: not following
-            if self._stale(self._acted_ns):
+            if self._stale(self._acted_ns, now_ns):
                 self._stop_stale(now_ns)
         elif self._moving:
             # A command of ours is in force while we no longer drive (an END that never came,
             # a START without the END of the episode before, a record phase).
             self._withdraw(now_ns)
 
-    def _stale(self, inputs_ns: int | None) -> bool:
+    def _stale(self, inputs_ns: int | None, now_ns: int) -> bool:
         """Inputs of this stamp (None: none yet) are too old to drive on. Judged by the steps
         taken, not the messages received: odometry and ball poses that keep coming but never
         make a step (stamps that do not pair, a ball in a foreign frame) go stale too."""
-        return inputs_ns is None or self.get_clock().now().nanoseconds - inputs_ns > self.input_timeout_ns
+        return inputs_ns is None or now_ns - inputs_ns > self.input_timeout_ns
 
     def _stop_stale(self, stamp_ns: int) -> None:
         if not self._stopped:

@@ -136,7 +136,8 @@ def spin_nodes(node_factories: Sequence[Callable[[], Node]], args: list[str] | N
             executor.add_node(node)
         batched = [node for node in nodes if isinstance(node, TakesInBatches)]
         due = {id(node): time.monotonic() for node in batched}
-        while rclpy.ok():
+        context = rclpy.get_default_context()  # its ok() at every callback: rclpy.ok() costs twice as much
+        while context.ok():
             if not batched:
                 executor.spin_once(timeout_sec=0.1)
                 continue

@@ -21,6 +21,8 @@ refused with the reason.
 
 from __future__ import annotations
 
+import math
+import time
 from dataclasses import asdict, replace
 from typing import Any
 
@@ -53,6 +55,7 @@ from lfd_sim.world import (
 
 PHASES = ("train", "critique", "test", "teacher")
 _IDLE_CLOCK_PERIOD = 0.1  # s of wall time
+_IGNORED_LOG_PERIOD = 5.0  # s of wall time between warnings of commands outside episodes
 RESTING = RobotState(0.0, 0.0, 0.0, 0.0, 0.0)  # the robot before the first episode: the odom origin
 # Beside declare_shared's; WorldConfig checks how they fit together.
 _WORLD_PARAMETERS: dict[str, tuple[float, str, dict[str, Any]]] = {
@@ -107,6 +110,7 @@ class SimulatorNode(Node):
         self._command = STOP
         self._command_ns: int | None = None  # when the held command arrived (node clock)
         self._fresh_command = False  # lockstep: the current step's command has arrived
+        self._ignored_logged = -math.inf  # when a command outside episodes was last logged (steady s)
 
         # In lockstep every subscriber gets every state, however far behind it is; in real
         # time, like a base driver, the newest states.
@@ -139,9 +143,13 @@ class SimulatorNode(Node):
     def _on_command(self, data: bytes) -> None:
         stamp_ns, command = command_from_data(data, self.stamped_cmd)
         if self.episode is None:
-            if command != STOP:  # a driver's stop at an episode's end is what it should send
-                self.get_logger().warning("no episode is running: command ignored (call ~/reset)",
-                                          throttle_duration_sec=5.0)
+            # A driver's stop at an episode's end is what it should send; its answer to the
+            # episode's last state comes after the END. Throttled here, as rclpy's own throttle
+            # first works out its caller from the stack, at a third of a millisecond a call.
+            now = time.monotonic()
+            if command != STOP and now >= self._ignored_logged + _IGNORED_LOG_PERIOD:
+                self._ignored_logged = now
+                self.get_logger().warning("no episode is running: command ignored (call ~/reset)")
             return
         if self.lockstep:
             if self.stamped_cmd and stamp_ns != self._stamp_ns:
