@@ -54,7 +54,7 @@ from geometry_msgs.msg import PoseStamped
 from lfd_learner.inbox import Inbox
 from lfd_learner.learner import NOT_ENDED
 from lfd_learner.messages import to_time
-from lfd_learner.nodes import EVENT_QOS, IDLE_TAKE_PERIOD, spin
+from lfd_learner.nodes import EVENT_QOS, IDLE_TAKE_PERIOD, log_info, spin
 from lfd_learner.operators import Advice
 from lfd_learner.parameters import declare, path_parameter
 from lfd_learner.serialized import ball_from_data, decision_from_data, odometry_from_data
@@ -308,7 +308,7 @@ class CriticNode(Node):
             response.message += f"; NOT LOGGED: cannot write {self.log.path}: {error}"
             self.get_logger().error(f"applied critique of episode {episode_id} not logged: {error}")
         self.critique_publisher.publish(self._critique_msg(request, entry, advice, advised))
-        self.get_logger().info(f"{request.source or 'someone'} critiqued {response.message}")
+        log_info(self, f"{request.source or 'someone'} critiqued {response.message}")
         return response
 
     def _critique_msg(self, request: Critique.Request, entry: CritiqueEntry,

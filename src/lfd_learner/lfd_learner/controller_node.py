@@ -55,7 +55,7 @@ from lfd_learner.episode_gate import Episode, EpisodeGate, Role
 from lfd_learner.inputs import BallPose, FrameError, Inputs, InputSync
 from lfd_learner.inputs import Odometry as OdometryReading
 from lfd_learner.messages import command_cdr, to_ns
-from lfd_learner.nodes import COMMAND_QOS, EVENT_QOS, INPUT_QOS, request_qos
+from lfd_learner.nodes import COMMAND_QOS, EVENT_QOS, INPUT_QOS, log_info, request_qos
 from lfd_learner.parameters import declare, declare_shared
 from lfd_learner.publishing import HeldPublisher
 from lfd_learner.serialized import ball_from_data, odometry_from_data
@@ -286,7 +286,7 @@ class ControllerNode(Node):
     def _withdraw(self, stamp_ns: int) -> None:
         """Stop the robot on leaving an episode the node drove: its last command must not stay
         in force (a base driver holds it until its own timeout)."""
-        self.get_logger().info("no longer driving: stopping the robot")
+        log_info(self, "no longer driving: stopping the robot")
         self.controller.interrupt()
         self.send(STOP, stamp_ns)
 

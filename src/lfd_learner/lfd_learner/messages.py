@@ -153,7 +153,7 @@ def decision_from_cdr(data: bytes) -> tuple[int, Step, int] | None:
 
 
 # The per-step outputs as serialized bytes, which rclpy publishes as they are: publishing an
-# Odometry or a Decision to a reader in another process took 1.3-1.9 times as long from message
+# Odometry or a Decision to a reader in another process took 1.3-3.3 times as long from message
 # classes, which rclpy turns into bytes, as from these, building them included
 # (bench/bench_sim.py). Plain little-endian CDR, which rclpy reads back as the same message.
 

@@ -40,6 +40,7 @@ from rclpy.exceptions import NameValidationException, ParameterException
 from rclpy.executors import Executor, ExternalShutdownException
 from rclpy.experimental.events_executor import EventsExecutor
 from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
+from rclpy.logging import LoggingSeverity
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
 
@@ -90,6 +91,20 @@ def request_qos(lifespan: float) -> QoSProfile:
     more than lifespan s (positive) after they were sent dropped."""
     return QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE,
                       durability=DurabilityPolicy.VOLATILE, lifespan=Duration(seconds=lifespan))
+
+
+def log_info(node: Node, message: str) -> None:
+    """node.get_logger().info(message), for the lines of every episode (an END, a robot stopped,
+    a critique): rclpy's logger first works out its caller from the stack, 0.35-1.1 ms a call,
+    as long as some episodes' steps. The same record through rcutils (the console, /rosout),
+    this function's caller named as its source; rclpy's filters (throttle, once) are not
+    offered."""
+    logger = node.get_logger()
+    if logger.is_enabled_for(LoggingSeverity.INFO):
+        caller = sys._getframe(1)
+        _rclpy.rclpy_logging_rcutils_log(LoggingSeverity.INFO, logger.name, message,
+                                         caller.f_code.co_name, caller.f_code.co_filename,
+                                         caller.f_lineno)
 
 
 def init(args: list[str] | None = None, **kwargs: Any) -> None:

@@ -29,7 +29,14 @@ from typing import Any
 from geometry_msgs.msg import PoseStamped, Twist, TwistStamped
 from lfd_learner.command import STOP, Command
 from lfd_learner.messages import clock_cdr, odometry_cdr, point_pose_cdr, to_time
-from lfd_learner.nodes import COMMAND_QOS, EVENT_QOS, STATE_LOCKSTEP_QOS, STATE_REALTIME_QOS, spin
+from lfd_learner.nodes import (
+    COMMAND_QOS,
+    EVENT_QOS,
+    STATE_LOCKSTEP_QOS,
+    STATE_REALTIME_QOS,
+    log_info,
+    spin,
+)
 from lfd_learner.parameter_file import installed_config
 from lfd_learner.parameters import declare, declare_shared, path_parameter
 from lfd_learner.publishing import HeldPublisher
@@ -145,7 +152,7 @@ class SimulatorNode(Node):
         if self.episode is None:
             # A driver's stop at an episode's end is what it should send; its answer to the
             # episode's last state comes after the END. Throttled here, as rclpy's own throttle
-            # first works out its caller from the stack, at a third of a millisecond a call.
+            # first works out its caller from the stack, a third of a millisecond or more a call.
             now = time.monotonic()
             if command != STOP and now >= self._ignored_logged + _IGNORED_LOG_PERIOD:
                 self._ignored_logged = now
@@ -246,8 +253,8 @@ class SimulatorNode(Node):
     def _end(self, outcome: Outcome) -> None:
         assert self.episode is not None and self.world.state is not None  # an episode runs
         self.episode_publisher.publish(self._event(outcome))
-        self.get_logger().info(f"episode {self.episode.episode_id} ({self.episode.phase}): "
-                               f"{outcome.name.lower()} after {self.world.state.step} steps")
+        log_info(self, f"episode {self.episode.episode_id} ({self.episode.phase}): "
+                       f"{outcome.name.lower()} after {self.world.state.step} steps")
         self.episode = None
         if self.lockstep:
             self._watchdog.cancel()
