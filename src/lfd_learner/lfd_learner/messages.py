@@ -263,8 +263,8 @@ def command_from_twist(msg: Twist | TwistStamped) -> Command:
 
 def decision_msg(step: Step, episode_id: int, memory_revision: int,
                  msg: Decision | None = None) -> Decision:
-    """The Decision of a step, filled into msg if given: a node that publishes one at every step
-    refills one message, as building it anew costs several times the filling."""
+    """The Decision of a step, filled into msg if given: refilling one message costs a fraction
+    of building it anew (the nodes publish decision_cdr's bytes instead)."""
     msg = Decision() if msg is None else msg
     set_time(msg.header.stamp, step.stamp_ns)
     msg.episode_id = episode_id
