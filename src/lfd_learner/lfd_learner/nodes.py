@@ -96,9 +96,8 @@ def request_qos(lifespan: float) -> QoSProfile:
 def log_info(node: Node, message: str) -> None:
     """node.get_logger().info(message), for the lines of every episode (an END, a robot stopped,
     a critique): rclpy's logger first works out its caller from the stack, 0.35-1.1 ms a call,
-    as long as some episodes' steps. The same record through rcutils (the console, /rosout),
-    this function's caller named as its source; rclpy's filters (throttle, once) are not
-    offered."""
+    about as long as a lockstep step. The same record through rcutils (the console, /rosout),
+    with this function's caller as its source; without rclpy's filters (throttle, once)."""
     logger = node.get_logger()
     if logger.is_enabled_for(LoggingSeverity.INFO):
         caller = sys._getframe(1)
