@@ -19,7 +19,7 @@ from geometry_msgs.msg import PoseStamped
 from lfd_experiment.graph import NodeProcess, node_process, ros_arguments
 from lfd_learner.geometry import quaternion_from_yaw, yaw_from_quaternion
 from lfd_learner.messages import decision_msg, to_ns, to_time
-from lfd_learner.nodes import EVENT_QOS
+from lfd_learner.nodes import EVENT_QOS, RECORD_QOS
 from nav_msgs.msg import Odometry
 from rclpy.node import Node
 from rclpy.qos import QoSProfile
@@ -27,6 +27,7 @@ from ros_helpers import call_service, spinning_node, wait_for
 
 from lfd_msgs.msg import Critique as CritiqueMsg
 from lfd_msgs.msg import CritiqueRange, Decision, EpisodeEvent
+from lfd_msgs.msg import EpisodeRecord as EpisodeRecordMsg
 from lfd_msgs.srv import ApplyCritique, Critique, GetEpisode, ListEpisodes
 
 REPO = Path(__file__).resolve().parents[1]
@@ -44,8 +45,10 @@ class World:
     ball: object
     decisions: object
 
-    def episode(self, episode_id: int, steps: int, phase: str = "critique", end: bool = True) -> None:
-        """START, K + 1 states (and K + 1 decisions in a phase the learner drives), END."""
+    def episode(self, episode_id: int, steps: int, phase: str = "critique", end: bool = True,
+                decisions_after_end: bool = False) -> None:
+        """START, K + 1 states (and K + 1 decisions in a phase the learner drives), END (before
+        the decisions if decisions_after_end)."""
         start_ns = episode_id * 100_000_000_000
         stamps = [start_ns + k * DT_NS for k in range(steps + 1)]
         event = EpisodeEvent(event=EpisodeEvent.START, episode_id=episode_id, phase=phase,
@@ -55,12 +58,15 @@ class World:
         for k, stamp in enumerate(stamps):
             self.odom.publish(odometry(stamp, *robot_pose(k)))
             self.ball.publish(ball(stamp, *ball_position(k)))
-        if phase in ("critique", "test"):
-            for step in decisions_at(stamps):
-                self.decisions.publish(decision_msg(step, episode_id, 2))
         if end:
             event.event, event.outcome, event.steps = EpisodeEvent.END, EpisodeEvent.OUTCOME_SUCCESS, steps
             event.end_stamp = to_time(stamps[-1])
+        if end and decisions_after_end:
+            self.events.publish(event)
+        if phase in ("critique", "test"):
+            for step in decisions_at(stamps):
+                self.decisions.publish(decision_msg(step, episode_id, 2))
+        if end and not decisions_after_end:
             self.events.publish(event)
 
 
@@ -160,6 +166,28 @@ def test_episodes_are_listed_and_served(world: World) -> None:
     assert [e.episode_id for e in last] == [3]
     assert get_episode(world, 3).message == "episode 3 is still running"
     assert "episode 99 is not known" in get_episode(world, 99).message
+
+
+def test_each_episode_is_published_as_its_record_once_complete(world: World) -> None:
+    """lfd/episode_record: what get_episode answers, once for each episode, when it is complete;
+    one whose END comes before its decisions, once they have come."""
+    records: list[EpisodeRecordMsg] = []
+    world.node.create_subscription(EpisodeRecordMsg, "lfd/episode_record", records.append, RECORD_QOS)
+    world.episode(1, steps=10, phase="train")
+    world.episode(2, steps=30)
+    world.episode(3, steps=20, decisions_after_end=True)
+    world.episode(4, steps=5, end=False)
+    assert wait_for(lambda: len(records) >= 3, TIMEOUT), [r.episode.episode_id for r in records]
+    assert [r.episode.episode_id for r in records] == [1, 2, 3]
+    for record in records:
+        served = get_episode(world, record.episode.episode_id)
+        assert (record.episode, record.robot_path, record.ball_path, record.decisions) == \
+            (served.episode, served.robot_path, served.ball_path, served.decisions)
+    assert [len(r.decisions) for r in records] == [0, 30, 20]
+    assert [len(r.robot_path.poses) for r in records] == [11, 31, 21]
+    world.episode(4, steps=5)  # its END
+    assert wait_for(lambda: len(records) == 4, TIMEOUT)
+    assert records[-1].episode.episode_id == 4 and records[-1].episode.event == EpisodeEvent.END
 
 
 def test_a_burst_of_episodes_loses_nothing(world: World) -> None:

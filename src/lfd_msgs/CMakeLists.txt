@@ -17,6 +17,7 @@ rosidl_generate_interfaces(${PROJECT_NAME}
   "msg/MemoryStatus.msg"
   "msg/DemonstrationEvent.msg"
   "msg/Approval.msg"
+  "msg/EpisodeRecord.msg"
   "srv/Reset.srv"
   "srv/ApplyCritique.srv"
   "srv/Critique.srv"

@@ -54,7 +54,7 @@ from geometry_msgs.msg import PoseStamped
 from lfd_learner.inbox import Inbox
 from lfd_learner.learner import NOT_ENDED
 from lfd_learner.messages import to_time
-from lfd_learner.nodes import EVENT_QOS, IDLE_TAKE_PERIOD, log_info, spin
+from lfd_learner.nodes import EVENT_QOS, IDLE_TAKE_PERIOD, RECORD_QOS, log_info, spin
 from lfd_learner.operators import Advice
 from lfd_learner.parameters import declare, path_parameter
 from lfd_learner.serialized import ball_from_data, decision_from_data, odometry_from_data
@@ -70,13 +70,14 @@ from lfd_critic.episode import DECISION_PHASES, EpisodeError, EpisodeStore
 from lfd_critic.episode_archive import ArchivedEpisode, EpisodeArchive
 from lfd_critic.errors import LfdCriticError
 from lfd_critic.messages import (
+    episode_record_cdr,
     fill_get_episode,
     operator_fields,
     range_from_msg,
 )
 from lfd_critic.ranges import RangeError, critiqued_steps, undecided_in_ranges
 from lfd_msgs.msg import Critique as CritiqueMsg
-from lfd_msgs.msg import Decision, EpisodeEvent
+from lfd_msgs.msg import Decision, EpisodeEvent, EpisodeRecord
 from lfd_msgs.srv import ApplyCritique, Critique, GetEpisode, ListEpisodes
 
 
@@ -180,6 +181,7 @@ class CriticNode(Node):
         self.inbox.subscribe(PoseStamped, "ball", inputs, self._on_ball)
         self.inbox.subscribe(Decision, "lfd/decision", inputs, self._on_decision)
         self.critique_publisher = self.create_publisher(CritiqueMsg, "lfd/critique", EVENT_QOS)
+        self.record_publisher = self.create_publisher(EpisodeRecord, "lfd/episode_record", RECORD_QOS)
         self.create_service(ListEpisodes, "~/list_episodes", self._on_list_episodes)
         self.create_service(GetEpisode, "~/get_episode", self._on_get_episode)
         self.create_service(Critique, "~/critique", self._on_critique)
@@ -208,6 +210,7 @@ class CriticNode(Node):
             self.store.start(info)
         else:
             self.store.end(info)
+            self.inbox.take()  # its last steps, which came before: it is complete at once
         self._archive_completed()
 
     def take(self) -> bool:
@@ -228,7 +231,18 @@ class CriticNode(Node):
 
     def _archive_completed(self) -> None:
         for episode_id in self.store.completed():
+            self._publish_record(episode_id)
             self._archive(episode_id)
+
+    def _publish_record(self, episode_id: int) -> None:
+        store = self.store
+        try:
+            data = episode_record_cdr(store.info(episode_id), store.record(episode_id),
+                                     store.memory_revisions(episode_id), store.frame_id(episode_id))
+        except EpisodeError as error:
+            self.get_logger().error(f"episode {episode_id} not published: {error}", throttle_duration_sec=5.0)
+            return
+        self.record_publisher.publish(data)
 
     def _archive(self, episode_id: int) -> None:
         if self.archive is None:

@@ -6,17 +6,24 @@ from __future__ import annotations
 from collections.abc import Sequence
 
 import numpy as np
-from geometry_msgs.msg import PoseStamped
 from lfd_learner.geometry import quaternion_from_yaw, yaw_from_quaternion
-from lfd_learner.messages import decision_msg, step_from_decision, to_ns, to_time
+from lfd_learner.messages import (
+    CdrWriter,
+    cdr_array,
+    cdr_byte_order,
+    decision_at,
+    header_at,
+    write_decision,
+)
 from lfd_learner.operators import Advice, OperatorError
-from lfd_sim.messages import episode_event_msg, episode_info_from_msg
+from lfd_sim.messages import episode_info_at, write_episode_event
 from lfd_sim.world import EpisodeInfo
-from nav_msgs.msg import Path
+from rclpy.serialization import deserialize_message, serialize_message
 
 from lfd_critic.episode import EpisodeRecord
 from lfd_critic.ranges import CritiqueRange, RangeError
 from lfd_msgs.msg import CritiqueRange as CritiqueRangeMsg
+from lfd_msgs.msg import EpisodeRecord as EpisodeRecordMsg
 from lfd_msgs.srv import GetEpisode
 
 
@@ -46,49 +53,95 @@ def operator_fields(advice: Sequence[Advice | None]) -> dict[str, list]:
             "strength": [0.0 if a is None else a.strength for a in advice]}
 
 
-def _path(stamps: np.ndarray, xs: np.ndarray, ys: np.ndarray, yaws: np.ndarray | None, frame_id: str) -> Path:
-    path = Path()
-    path.header.frame_id = frame_id
-    if len(stamps):
-        path.header.stamp = to_time(int(stamps[-1]))
-    for k, stamp in enumerate(stamps):
-        pose = PoseStamped()
-        pose.header.stamp = to_time(int(stamp))
-        pose.header.frame_id = frame_id
-        pose.pose.position.x = float(xs[k])
-        pose.pose.position.y = float(ys[k])
-        o = pose.pose.orientation
-        o.x, o.y, o.z, o.w = quaternion_from_yaw(float(yaws[k])) if yaws is not None else (0.0, 0.0, 0.0, 1.0)
-        path.poses.append(pose)
-    return path
+def episode_record_cdr(info: EpisodeInfo, record: EpisodeRecord, memory_revisions: tuple[int, ...],
+                       frame_id: str) -> bytes:
+    """The lfd_msgs/EpisodeRecord of a complete record, serialized (plain little-endian CDR):
+    a tenth of the time rclpy's message classes take to be built and serialized."""
+    writer = CdrWriter()
+    write_episode_event(writer, info)
+    stamps = record.stamps_ns.tolist()
+    robot = [(x, y, *quaternion_from_yaw(theta)) for x, y, theta in record.robot.tolist()]
+    ball = [(x, y, 0.0, 0.0, 0.0, 1.0) for x, y in record.ball.tolist()]
+    frame = frame_id.encode() + b"\x00"
+    pose = (("i", 1), ("I", 1), ("s", len(frame)), ("d", 7))  # a PoseStamped
+    for poses in (robot, ball):
+        writer.header(stamps[-1] if stamps else 0, frame_id)
+        writer.write((("I", 1),), len(stamps))
+        for stamp, (x, y, *orientation) in zip(stamps, poses, strict=True):
+            writer.write(pose, *divmod(stamp, 1_000_000_000), len(frame), frame, x, y, 0.0, *orientation)
+    writer.write((("I", 1),), len(record.decisions))
+    for step, revision in zip(record.decisions, memory_revisions, strict=True):
+        write_decision(writer, step, record.episode_id, revision)
+    return writer.bytes()
 
 
 def fill_get_episode(response: GetEpisode.Response, info: EpisodeInfo, record: EpisodeRecord,
                      memory_revisions: tuple[int, ...], labels: np.ndarray, frame_id: str) -> None:
-    """The GetEpisode answer for a complete record."""
-    response.episode = episode_event_msg(info)
-    robot, ball = record.robot, record.ball
-    response.robot_path = _path(record.stamps_ns, robot[:, 0], robot[:, 1], robot[:, 2], frame_id)
-    response.ball_path = _path(record.stamps_ns, ball[:, 0], ball[:, 1], None, frame_id)
-    response.decisions = [decision_msg(step, record.episode_id, revision)
-                          for step, revision in zip(record.decisions, memory_revisions, strict=True)]
+    """The GetEpisode answer for a complete record: episode_record_cdr's, read by rclpy."""
+    msg = deserialize_message(episode_record_cdr(info, record, memory_revisions, frame_id), EpisodeRecordMsg)
+    response.episode, response.robot_path, response.ball_path, response.decisions = \
+        msg.episode, msg.robot_path, msg.ball_path, msg.decisions
     response.g = [float(g) for g in labels]
 
 
 def record_from_response(response: GetEpisode.Response) -> EpisodeRecord:
-    """The record in a GetEpisode answer (its labels: response.g, NaN where never critiqued)."""
-    info = episode_info_from_msg(response.episode)
+    """The record in a GetEpisode answer (its labels: response.g, NaN where never critiqued),
+    read as record_from_data reads an EpisodeRecord.
+
+    Raises:
+        ValueError: the answer is of a running episode.
+    """
+    msg = EpisodeRecordMsg(episode=response.episode, robot_path=response.robot_path,
+                           ball_path=response.ball_path, decisions=response.decisions)
+    return record_from_data(serialize_message(msg))
+
+
+def record_episode_id(data: bytes) -> int:
+    """The episode id of a serialized lfd_msgs/EpisodeRecord."""
+    order = cdr_byte_order(data)
+    if order is None:
+        return deserialize_message(data, EpisodeRecordMsg).episode.episode_id
+    return episode_info_at(data, order, 0)[0].episode_id
+
+
+def record_from_data(data: bytes) -> EpisodeRecord:
+    """The record in a serialized lfd_msgs/EpisodeRecord (ValueError: of a running episode)."""
+    record = record_from_cdr(data)
+    if record is None:  # another encoding: rclpy reads it, its bytes in plain CDR are read here
+        record = record_from_cdr(serialize_message(deserialize_message(data, EpisodeRecordMsg)))
+    assert record is not None, "rclpy serializes to plain CDR"
+    return record
+
+
+def record_from_cdr(data: bytes) -> EpisodeRecord | None:
+    """The record in a serialized lfd_msgs/EpisodeRecord, read from its bytes: a sixth of the
+    time rclpy takes to build its message classes (None: not plain CDR)."""
+    order = cdr_byte_order(data)
+    if order is None:
+        return None
+    info, offset = episode_info_at(data, order, 0)
     if info.end_ns is None:
-        raise ValueError(f"episode {info.episode_id}: a GetEpisode answer of a running episode")
-    robot_poses, ball_poses = response.robot_path.poses, response.ball_path.poses
-    robot = [(p.pose.position.x, p.pose.position.y,
-              yaw_from_quaternion(p.pose.orientation.x, p.pose.orientation.y, p.pose.orientation.z,
-                                  p.pose.orientation.w)) for p in robot_poses]
+        raise ValueError(f"episode {info.episode_id}: an EpisodeRecord of a running episode")
+    paths = []
+    for _ in range(2):  # robot_path, ball_path: header, then PoseStamped[]
+        _, _, offset = header_at(data, order, offset)
+        (count,), offset = cdr_array(data, order, offset, "I", 1)
+        stamps, poses = [], []
+        for _ in range(count):
+            stamp_ns, _, offset = header_at(data, order, offset)
+            pose, offset = cdr_array(data, order, offset, "d", 7)  # position, orientation
+            stamps.append(stamp_ns)
+            poses.append(pose)
+        paths.append((stamps, np.array(poses, dtype=np.float64).reshape(-1, 7)))
+    (count,), offset = cdr_array(data, order, offset, "I", 1)
+    decisions = []
+    for _ in range(count):
+        _, step, _, offset = decision_at(data, order, offset)
+        decisions.append(step)
+    (stamps, robot), (_, ball) = paths
     return EpisodeRecord(
         episode_id=info.episode_id, phase=info.phase, initial=info.initial, outcome=info.outcome,
-        start_ns=info.start_ns, end_ns=info.end_ns,
-        steps=info.steps, stamps_ns=np.array([to_ns(p.header.stamp) for p in robot_poses], dtype=np.int64),
-        robot=np.array(robot, dtype=np.float64).reshape(-1, 3),
-        ball=np.array([(p.pose.position.x, p.pose.position.y) for p in ball_poses]).reshape(-1, 2),
-        decisions=tuple(step_from_decision(msg) for msg in response.decisions),
-    )
+        start_ns=info.start_ns, end_ns=info.end_ns, steps=info.steps,
+        stamps_ns=np.array(stamps, dtype=np.int64),
+        robot=np.column_stack([robot[:, 0], robot[:, 1], [yaw_from_quaternion(*q) for q in robot[:, 3:]]]),
+        ball=ball[:, :2], decisions=tuple(decisions))

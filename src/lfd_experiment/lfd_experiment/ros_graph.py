@@ -7,9 +7,10 @@ which read the chain's topics (the teacher drives in under a fifth of the steps)
 named for its nodes (its log: logs/teacher+critic+recorder.log).
 
 An episode: /simulator/reset, wait for its END on lfd/episode; after a demonstration, wait
-until the learner's lfd/memory says it holds it. The record of a critique execution is fetched
-from the critic (/critic/get_episode), which assembled it from the topics. A critique:
-/critic/critique.
+until the learner's lfd/memory says it holds it. The record of a critique execution is the
+critic's, assembled from the topics and published on lfd/episode_record once complete; it is read
+from its bytes (record_from_data), where rclpy's message classes (and /critic/get_episode's
+answer) took several times as long as the critic did. A critique: /critic/critique.
 """
 
 from __future__ import annotations
@@ -21,9 +22,9 @@ from pathlib import Path
 
 import rclpy
 from lfd_critic.episode import EpisodeRecord
-from lfd_critic.messages import range_msg, record_from_response
+from lfd_critic.messages import range_msg, record_episode_id, record_from_data
 from lfd_critic.ranges import CritiqueRange
-from lfd_learner.nodes import EVENT_QOS, STATUS_QOS
+from lfd_learner.nodes import EVENT_QOS, RECORD_QOS, STATUS_QOS
 from lfd_learner.parameter_file import node_parameters
 from lfd_sim.messages import episode_info_from_msg
 from lfd_sim.world import EpisodeInfo, InitialCondition
@@ -40,11 +41,13 @@ from lfd_experiment.graph import (
     wait_for_endpoints,
 )
 from lfd_msgs.msg import EpisodeEvent, MemoryStatus
-from lfd_msgs.srv import Approve, Critique, GetEpisode, Reset
+from lfd_msgs.msg import EpisodeRecord as EpisodeRecordMsg
+from lfd_msgs.srv import Approve, Critique, Reset
 
 NODES = {"simulator": "lfd_sim", "teacher": "lfd_sim", "learner": "lfd_learner", "critic": "lfd_critic",
          "recorder": "lfd_bag"}  # each node's package
 COMPOSED = (("simulator", "learner"), ("teacher", "critic", "recorder"))  # the nodes of each process
+RECORDS_KEPT = 10  # the critic's latest records, of which the run asks for the last
 TIMEOUT = 30.0  # s of wall time any one step of the protocol may take before the run fails
 
 
@@ -80,13 +83,15 @@ class RosGraph:
         self.node = Node("experiment")
         self._ended: dict[int, EpisodeEvent] = {}
         self._memory: MemoryStatus | None = None
+        self._records: dict[int, bytes] = {}  # serialized, by episode id: the latest few
         self._changed = threading.Condition()
         self.node.create_subscription(EpisodeEvent, "lfd/episode", self._on_episode, EVENT_QOS)
         self.node.create_subscription(MemoryStatus, "lfd/memory", self._on_memory, STATUS_QOS)
+        self.node.create_subscription(EpisodeRecordMsg, "lfd/episode_record", self._on_record, RECORD_QOS,
+                                      raw=True)
         self._reset = self.node.create_client(Reset, "/simulator/reset")
         self._critique = self.node.create_client(Critique, "/critic/critique")
         self._approve = self.node.create_client(Approve, "/learner/approve")
-        self._get_episode = self.node.create_client(GetEpisode, "/critic/get_episode")
         self._executor = SingleThreadedExecutor()
         self._executor.add_node(self.node)
         self._spinner = threading.Thread(target=self._executor.spin, daemon=True)
@@ -98,12 +103,13 @@ class RosGraph:
             raise
 
     def _wait_ready(self, record: bool) -> None:
-        for client in (self._reset, self._critique, self._approve, self._get_episode):
+        for client in (self._reset, self._critique, self._approve):
             if not client.wait_for_service(TIMEOUT):
                 self._check_processes()
                 raise GraphError(f"{client.srv_name} did not come up in {TIMEOUT} s")
         expected = dict(ENDPOINTS)
         expected["/lfd/memory"] = (frozenset({"learner"}), frozenset({"experiment"}))
+        expected["/lfd/episode_record"] = (frozenset({"critic"}), frozenset({"experiment"}))
         if record:  # the recorder subscribes to each topic once it has a publisher
             expected = {topic: (publishers, subscribers | {"recorder"})
                         for topic, (publishers, subscribers) in expected.items()}
@@ -122,6 +128,14 @@ class RosGraph:
     def _on_memory(self, msg: MemoryStatus) -> None:
         with self._changed:
             self._memory = msg
+            self._changed.notify_all()
+
+    def _on_record(self, data: bytes) -> None:
+        episode_id = record_episode_id(data)
+        with self._changed:
+            self._records[episode_id] = data
+            for old in sorted(self._records)[:-RECORDS_KEPT]:
+                del self._records[old]
             self._changed.notify_all()
 
     def _wait(self, condition, what: str) -> None:
@@ -164,14 +178,11 @@ class RosGraph:
             return episode_info_from_msg(self._ended.pop(episode_id))
 
     def record(self, info: EpisodeInfo) -> EpisodeRecord:
-        deadline = time.monotonic() + TIMEOUT
-        while True:
-            episode = self._call(self._get_episode, GetEpisode.Request(episode_id=info.episode_id))
-            if episode.success:
-                return record_from_response(episode)
-            if time.monotonic() > deadline:
-                raise GraphError(f"the critic did not complete episode {info.episode_id}: {episode.message}")
-            time.sleep(0.002)
+        episode_id = info.episode_id
+        self._wait(lambda: episode_id in self._records, f"the critic's record of episode {episode_id}")
+        with self._changed:
+            data = self._records.pop(episode_id)
+        return record_from_data(data)
 
     def critique(self, record: EpisodeRecord, ranges: Sequence[CritiqueRange]) -> int:
         request = Critique.Request(episode_id=record.episode_id, source="auto",

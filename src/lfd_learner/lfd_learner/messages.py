@@ -42,55 +42,69 @@ def ball_from_msg(msg: PoseStamped) -> BallPose:
 # of a control step; the few fields a step needs are read from the bytes in a few microseconds,
 # with the same values. Plain CDR (XCDR1, either byte order: what ROS 2's middlewares send);
 # for any other encapsulation these give None and the caller lets rclpy decode the message.
+# The readers at an offset (cdr_*, *_at) take the byte order (cdr_byte_order) and an offset in
+# the payload, and give what they read and the offset after it, for messages within messages.
 
 _CDR_BYTE_ORDER = {b"\x00\x00": ">", b"\x00\x01": "<"}  # encapsulation id: CDR_BE, CDR_LE
 _PAYLOAD = 4  # the encapsulation header; alignment counts from the end of it
+
+
+def cdr_byte_order(data: bytes) -> str | None:
+    """The struct byte order of plain CDR data; None for any other encapsulation."""
+    return _CDR_BYTE_ORDER.get(bytes(data[:2]))
 
 
 def _aligned(offset: int, alignment: int) -> int:
     return -(-offset // alignment) * alignment
 
 
-def _cdr_string(data: bytes, order: str, offset: int) -> tuple[str, int]:
-    """The string at offset (of the payload) and the offset after it."""
+def cdr_string(data: bytes, order: str, offset: int) -> tuple[str, int]:
     offset = _aligned(offset, 4)
     (length,) = struct.unpack_from(order + "I", data, _PAYLOAD + offset)  # with its NUL
     start = _PAYLOAD + offset + 4
     return data[start : start + length - 1].decode(), offset + 4 + length
 
 
-def _cdr_header(data: bytes) -> tuple[str, int, str, int] | None:
-    """(byte order, stamp in ns, frame_id, payload offset after it) of a message that begins with
-    a std_msgs/Header; None if it is not plain CDR."""
-    order = _CDR_BYTE_ORDER.get(bytes(data[:2]))
-    if order is None:
-        return None
-    sec, nanosec = struct.unpack_from(order + "iI", data, _PAYLOAD)
-    frame_id, offset = _cdr_string(data, order, 8)
-    return order, sec * 1_000_000_000 + nanosec, frame_id, offset
-
-
-def stamp_from_cdr(data: bytes) -> int | None:
-    """The stamp (ns) of a serialized message that begins with one (a std_msgs/Header's, a
-    rosgraph_msgs/Clock), read alone (None: not plain CDR)."""
-    order = _CDR_BYTE_ORDER.get(bytes(data[:2]))
-    if order is None:
-        return None
-    sec, nanosec = struct.unpack_from(order + "iI", data, _PAYLOAD)
-    return sec * 1_000_000_000 + nanosec
-
-
-def _cdr_array(data: bytes, order: str, offset: int, code: str, count: int) -> tuple[tuple, int]:
-    """count values of struct code ("I" uint32, "d" float64) at offset, and the offset after them."""
+def cdr_array(data: bytes, order: str, offset: int, code: str, count: int) -> tuple[tuple, int]:
+    """count values of struct code ("B" uint8, "I" uint32, "d" float64) at offset."""
     size = struct.calcsize(code)
     offset = _aligned(offset, size)
     return struct.unpack_from(f"{order}{count}{code}", data, _PAYLOAD + offset), offset + count * size
 
 
-def _cdr_sequence(data: bytes, order: str, offset: int, code: str) -> tuple[tuple, int]:
-    """The values of a sequence (its uint32 length, then its elements) at offset, and the offset after it."""
-    (count,), offset = _cdr_array(data, order, offset, "I", 1)
-    return _cdr_array(data, order, offset, code, count)
+def cdr_sequence(data: bytes, order: str, offset: int, code: str) -> tuple[tuple, int]:
+    """The values of a sequence: its uint32 length, then its elements."""
+    (count,), offset = cdr_array(data, order, offset, "I", 1)
+    return cdr_array(data, order, offset, code, count)
+
+
+def cdr_stamp(data: bytes, order: str, offset: int) -> tuple[int, int]:
+    """A builtin_interfaces/Time (int32 sec, uint32 nanosec), in ns."""
+    (sec, nanosec), offset = cdr_array(data, order, offset, "i", 2)
+    return sec * 1_000_000_000 + nanosec, offset
+
+
+def header_at(data: bytes, order: str, offset: int) -> tuple[int, str, int]:
+    """The stamp (ns) and frame_id of a std_msgs/Header."""
+    stamp_ns, offset = cdr_stamp(data, order, offset)
+    frame_id, offset = cdr_string(data, order, offset)
+    return stamp_ns, frame_id, offset
+
+
+def _cdr_header(data: bytes) -> tuple[str, int, str, int] | None:
+    """(byte order, stamp in ns, frame_id, payload offset after it) of a message that begins with
+    a std_msgs/Header; None if it is not plain CDR."""
+    order = cdr_byte_order(data)
+    if order is None:
+        return None
+    return order, *header_at(data, order, 0)
+
+
+def stamp_from_cdr(data: bytes) -> int | None:
+    """The stamp (ns) of a serialized message that begins with one (a std_msgs/Header's, a
+    rosgraph_msgs/Clock), read alone (None: not plain CDR)."""
+    order = cdr_byte_order(data)
+    return None if order is None else cdr_stamp(data, order, 0)[0]
 
 
 def odometry_from_cdr(data: bytes) -> Odometry | None:
@@ -99,8 +113,8 @@ def odometry_from_cdr(data: bytes) -> Odometry | None:
     if header is None:
         return None
     order, stamp_ns, frame_id, offset = header
-    child_frame_id, offset = _cdr_string(data, order, offset)
-    (x, y, _, qx, qy, qz, qw), _ = _cdr_array(data, order, offset, "d", 7)  # pose.pose
+    child_frame_id, offset = cdr_string(data, order, offset)
+    (x, y, _, qx, qy, qz, qw), _ = cdr_array(data, order, offset, "d", 7)  # pose.pose
     return Odometry(stamp_ns, frame_id, child_frame_id, Pose2D(x, y, yaw_from_quaternion(qx, qy, qz, qw)))
 
 
@@ -110,7 +124,7 @@ def ball_from_cdr(data: bytes) -> BallPose | None:
     if header is None:
         return None
     order, stamp_ns, frame_id, offset = header
-    (x, y), _ = _cdr_array(data, order, offset, "d", 2)  # pose.position
+    (x, y), _ = cdr_array(data, order, offset, "d", 2)  # pose.position
     return BallPose(stamp_ns, frame_id, x, y)
 
 
@@ -123,33 +137,36 @@ def command_from_cdr(data: bytes, stamped: bool) -> tuple[int | None, Command] |
             return None
         order, stamp_ns, _, offset = header
     else:
-        plain = _CDR_BYTE_ORDER.get(bytes(data[:2]))
+        plain = cdr_byte_order(data)
         if plain is None:
             return None
         order, stamp_ns, offset = plain, None, 0
-    (v, _, _, _, _, omega), _ = _cdr_array(data, order, offset, "d", 6)  # linear, angular
+    (v, _, _, _, _, omega), _ = cdr_array(data, order, offset, "d", 6)  # linear, angular
     return stamp_ns, Command(v, omega)
 
 
 def decision_from_cdr(data: bytes) -> tuple[int, Step, int] | None:
     """The episode id, step_from_decision and memory revision of a serialized lfd_msgs/Decision
     (None: not plain CDR)."""
-    header = _cdr_header(data)
-    if header is None:
-        return None
-    order, stamp_ns, _, offset = header
-    (episode_id, index, memory_revision), offset = _cdr_array(data, order, offset, "I", 3)
-    observation, offset = _cdr_array(data, order, offset, "d", 6)
-    datapoints, offset = _cdr_sequence(data, order, offset, "I")
-    distances, offset = _cdr_sequence(data, order, offset, "d")
-    (v, _, _, _, _, omega), offset = _cdr_array(data, order, offset, "d", 6)  # command
-    neighbours, offset = _cdr_sequence(data, order, offset, "I")
-    (desired_v, _, _, _, _, desired_omega), _ = _cdr_array(data, order, offset, "d", 6)
+    order = cdr_byte_order(data)
+    return None if order is None else decision_at(data, order, 0)[:3]
+
+
+def decision_at(data: bytes, order: str, offset: int) -> tuple[int, Step, int, int]:
+    """decision_from_cdr of an lfd_msgs/Decision at offset, and the offset after it."""
+    stamp_ns, _, offset = header_at(data, order, offset)
+    (episode_id, index, memory_revision), offset = cdr_array(data, order, offset, "I", 3)
+    observation, offset = cdr_array(data, order, offset, "d", 6)
+    datapoints, offset = cdr_sequence(data, order, offset, "I")
+    distances, offset = cdr_sequence(data, order, offset, "d")
+    (v, _, _, _, _, omega), offset = cdr_array(data, order, offset, "d", 6)  # command
+    neighbours, offset = cdr_sequence(data, order, offset, "I")
+    (desired_v, _, _, _, _, desired_omega), offset = cdr_array(data, order, offset, "d", 6)
     command, desired = Command(v, omega), Command(desired_v, desired_omega)
     step = Step(stamp_ns=stamp_ns, index=index, observation=np.array(observation, dtype=np.float64),
                 command=command, datapoints=datapoints, distances=distances, neighbours=neighbours,
                 desired=None if desired == command else desired)
-    return episode_id, step, memory_revision
+    return episode_id, step, memory_revision, offset
 
 
 # The per-step outputs as serialized bytes, which rclpy publishes as they are: publishing an
@@ -160,14 +177,17 @@ def decision_from_cdr(data: bytes) -> tuple[int, Step, int] | None:
 _LITTLE_ENDIAN = b"\x00\x01\x00\x00"  # the encapsulation header of plain little-endian CDR
 
 
+_STAMP = (("i", 1), ("I", 1))  # a builtin_interfaces/Time: int32 sec, uint32 nanosec
+
+
 @functools.cache
-def _layout(fields: tuple[tuple[str, int], ...]) -> struct.Struct:
-    """The struct of a message that begins with a stamp (a std_msgs/Header's or a Clock's: int32
-    sec, uint32 nanosec), then fields of (struct code, count): "s" a string of count bytes with
-    its NUL, after its uint32 length; "I" (uint32) or "d" (float64) count values; "z" count
-    float64 zeros, not passed to pack. Each value is aligned to its size from the payload's
-    start; an empty array is not aligned."""
-    parts, offset = ["<4siI"], 8
+def _format(fields: tuple[tuple[str, int], ...], start: int) -> tuple[str, int]:
+    """The struct format of fields (struct code, count) written from a payload offset that is
+    start modulo 8, and the bytes they take: "s" a string of count bytes with its NUL, after its
+    uint32 length; "B" (uint8), "i" (int32), "I" (uint32) or "d" (float64) count values; "z"
+    count float64 zeros, not passed to pack. Each value is aligned to its size from the
+    payload's start; an empty array is not aligned."""
+    parts, offset = [], start
     for code, count in fields:
         items = [("I", 1, 4), ("s", count, 1)] if code == "s" else \
             [("x", 8 * count, 8)] if code == "z" else [(code, count, struct.calcsize(code))]
@@ -177,7 +197,38 @@ def _layout(fields: tuple[tuple[str, int], ...]) -> struct.Struct:
             padding = -offset % size
             parts.append(f"{padding}x{n}{item}" if padding else f"{n}{item}")
             offset += padding + (n if item == "x" else n * size)
-    return struct.Struct("".join(parts))
+    return "".join(parts), offset - start
+
+
+@functools.cache
+def _layout(fields: tuple[tuple[str, int], ...]) -> struct.Struct:
+    """The struct of a whole message that begins with a stamp (a std_msgs/Header's or a Clock's),
+    then fields as _format takes them."""
+    return struct.Struct("<4s" + _format(_STAMP + fields, 0)[0])
+
+
+class CdrWriter:
+    """A message of plain little-endian CDR, written field after field (_format's codes) and
+    packed at once: for messages whose shape is not known beforehand (sequences of messages)."""
+
+    def __init__(self) -> None:
+        self._formats = ["<4s"]
+        self._values: list = [_LITTLE_ENDIAN]
+        self._offset = 0
+
+    def write(self, fields: tuple[tuple[str, int], ...], *values: object) -> None:
+        form, size = _format(fields, self._offset % 8)
+        self._formats.append(form)
+        self._values.extend(values)
+        self._offset += size
+
+    def header(self, stamp_ns: int, frame_id: str) -> None:
+        """A std_msgs/Header."""
+        frame = _string(frame_id)
+        self.write((*_STAMP, ("s", frame[0])), *divmod(stamp_ns, 1_000_000_000), *frame)
+
+    def bytes(self) -> bytes:
+        return struct.pack("".join(self._formats), *self._values)
 
 
 def _stamp(ns: int) -> tuple[bytes, int, int]:
@@ -226,17 +277,29 @@ def command_cdr(command: Command, stamp_ns: int | None = None, frame_id: str = "
     return _layout((("s", frame[0]), ("d", 6))).pack(*_stamp(stamp_ns), *frame, *twist)
 
 
+def _decision(step: Step, episode_id: int, memory_revision: int) -> tuple[tuple[tuple[str, int], ...], tuple]:
+    """The fields (_format's) and values of a Decision after its header's stamp."""
+    datapoints, distances, neighbours = step.datapoints, step.distances, step.neighbours
+    fields = (("s", 1), ("I", 3), ("d", 6), ("I", 1), ("I", len(datapoints)), ("I", 1),
+              ("d", len(distances)), ("d", 6), ("I", 1), ("I", len(neighbours)), ("d", 6))
+    command, wanted = step.command, step.wanted
+    values = (1, b"\x00", episode_id, step.index, memory_revision, *map(float, step.observation),
+              len(datapoints), *datapoints, len(distances), *map(float, distances),
+              float(command.v), 0.0, 0.0, 0.0, 0.0, float(command.omega), len(neighbours),
+              *neighbours, float(wanted.v), 0.0, 0.0, 0.0, 0.0, float(wanted.omega))
+    return fields, values
+
+
 def decision_cdr(step: Step, episode_id: int, memory_revision: int) -> bytes:
     """decision_msg(step, episode_id, memory_revision), serialized."""
-    datapoints, distances, neighbours = step.datapoints, step.distances, step.neighbours
-    layout = _layout((("s", 1), ("I", 3), ("d", 6), ("I", 1), ("I", len(datapoints)), ("I", 1),
-                      ("d", len(distances)), ("d", 6), ("I", 1), ("I", len(neighbours)), ("d", 6)))
-    command, wanted = step.command, step.wanted
-    return layout.pack(*_stamp(step.stamp_ns), 1, b"\x00", episode_id, step.index, memory_revision,
-                       *map(float, step.observation), len(datapoints), *datapoints, len(distances),
-                       *map(float, distances), float(command.v), 0.0, 0.0, 0.0, 0.0,
-                       float(command.omega), len(neighbours), *neighbours, float(wanted.v), 0.0,
-                       0.0, 0.0, 0.0, float(wanted.omega))
+    fields, values = _decision(step, episode_id, memory_revision)
+    return _layout(fields).pack(*_stamp(step.stamp_ns), *values)
+
+
+def write_decision(writer: CdrWriter, step: Step, episode_id: int, memory_revision: int) -> None:
+    """decision_cdr's message, within a message."""
+    fields, values = _decision(step, episode_id, memory_revision)
+    writer.write(_STAMP + fields, *divmod(step.stamp_ns, 1_000_000_000), *values)
 
 
 def twist_from_command(command: Command) -> Twist:

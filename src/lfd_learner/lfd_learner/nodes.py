@@ -16,6 +16,7 @@ QoS of the topics (the README's topic table):
     lfd/episode, lfd/critique, lfd/demonstration
                    reliable, the last 100 kept for nodes that join later (EVENT_QOS)
     lfd/memory     latched: the last status for nodes that join later (STATUS_QOS)
+    lfd/episode_record  reliable, the last 10 kept for nodes that join later (RECORD_QOS)
     lfd/scene      reliable, the last 10 (SCENE_QOS); views read odom and ball lossy (VIEW_QOS),
                    so that a view never holds back a lockstep simulator
     /clock of a replay  the player's: best effort, the last one (REPLAY_CLOCK_QOS, as `ros2 bag
@@ -55,6 +56,8 @@ DECISION_QOS = _ALL
 EVENT_QOS = QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE,
                        durability=DurabilityPolicy.TRANSIENT_LOCAL)
 STATUS_QOS = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
+                        durability=DurabilityPolicy.TRANSIENT_LOCAL)
+RECORD_QOS = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE,
                         durability=DurabilityPolicy.TRANSIENT_LOCAL)
 SCENE_QOS = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE)
 VIEW_QOS = QoSProfile(depth=10, reliability=ReliabilityPolicy.BEST_EFFORT)
