@@ -19,6 +19,10 @@ Serves:
                      learner_timeout, the learner refusing) changes nothing: not logged, not
                      published, and the learner is not called unless the ranges were valid.
 
+Publishes each episode once it is complete on lfd/episode_record (lfd_msgs/EpisodeRecord, what
+get_episode answers without the labels; reliable, transient local, depth 10), written as CDR
+bytes (messages.episode_record_cdr): the experiment reads its records there.
+
 Restarts. Each episode, once complete, is kept in episode_dir (episode_archive.py), and again
 with its labels after each critique; a critic that starts reads them back, so that it serves,
 draws and takes critiques of the episodes it had before a crash (the learner must still hold
