@@ -44,7 +44,6 @@ from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
 from rclpy.logging import LoggingSeverity
 from rclpy.node import Node
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
-from rclpy.task import Future
 
 from lfd_learner.parameter_file import installed_config
 
@@ -147,23 +146,19 @@ def spin_nodes(node_factories: Sequence[Callable[[], Node]], args: list[str] | N
         _destroy(nodes)
         exit_with_error(error)
     try:
-        # The events executor's spin() of rclpy 7.1 stops serving callbacks here. spin_once()
-        # does not, but runs one callback a call (about 60 a lockstep step in the simulator's
-        # process); spin_until_future_complete() with a future that is never done runs them
-        # all until its timeout.
+        # The events executor's spin() of rclpy 7.1 stops serving callbacks here, spin_once()
+        # does not.
         executor = executor_type()
-        never_done = Future()
         for node in nodes:
             executor.add_node(node)
         batched = [node for node in nodes if isinstance(node, TakesInBatches)]
         due = {id(node): time.monotonic() for node in batched}
-        context = rclpy.get_default_context()
+        context = rclpy.get_default_context()  # its ok() at every callback: rclpy.ok() costs twice as much
         while context.ok():
             if not batched:
-                executor.spin_until_future_complete(never_done, timeout_sec=0.1)
+                executor.spin_once(timeout_sec=0.1)
                 continue
-            executor.spin_until_future_complete(never_done,
-                                                timeout_sec=max(0.0, min(due.values()) - time.monotonic()))
+            executor.spin_once(timeout_sec=max(0.0, min(due.values()) - time.monotonic()))
             for node in batched:
                 if time.monotonic() >= due[id(node)]:
                     due[id(node)] = time.monotonic() + (node.take_period if node.take()
