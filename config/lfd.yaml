@@ -137,6 +137,11 @@ critic:
     # decision, and the answer names the gaps. 2 s is far beyond a lockstep run's delivery.
     decision_phases: [critique, test]
     decision_wait: 2.0
+    # Phases whose complete episodes are published on lfd/episode_record: the executions a
+    # teacher critiques. Every phase's would add the recording of test blocks (a hundred
+    # episodes back to back) to the critic's and the recorder's process, whose recorder then
+    # fell behind its queue_depth in the paper's protocol.
+    publish_phases: [critique]
     # Depth of the odom, ball and lfd/decision subscriptions (reliable): a backlog of this many
     # messages per topic is held while the critic is busy. Fast DDS keeps at most 5000 samples
     # per reader by default, so a deeper queue buys nothing.

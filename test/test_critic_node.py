@@ -169,24 +169,26 @@ def test_episodes_are_listed_and_served(world: World) -> None:
 
 
 def test_each_episode_is_published_as_its_record_once_complete(world: World) -> None:
-    """lfd/episode_record: what get_episode answers, once for each episode, when it is complete;
-    one whose END comes before its decisions, once they have come."""
+    """lfd/episode_record: what get_episode answers, once for each critique execution
+    (publish_phases), when it is complete; one whose END comes before its decisions, once they
+    have come. A training episode is not published."""
     records: list[EpisodeRecordMsg] = []
     world.node.create_subscription(EpisodeRecordMsg, "lfd/episode_record", records.append, RECORD_QOS)
     world.episode(1, steps=10, phase="train")
     world.episode(2, steps=30)
     world.episode(3, steps=20, decisions_after_end=True)
     world.episode(4, steps=5, end=False)
-    assert wait_for(lambda: len(records) >= 3, TIMEOUT), [r.episode.episode_id for r in records]
-    assert [r.episode.episode_id for r in records] == [1, 2, 3]
+    assert wait_for(lambda: len(records) >= 2, TIMEOUT), [r.episode.episode_id for r in records]
+    assert complete(world, 1) is not None
+    assert [r.episode.episode_id for r in records] == [2, 3]
     for record in records:
         served = get_episode(world, record.episode.episode_id)
         assert (record.episode, record.robot_path, record.ball_path, record.decisions) == \
             (served.episode, served.robot_path, served.ball_path, served.decisions)
-    assert [len(r.decisions) for r in records] == [0, 30, 20]
-    assert [len(r.robot_path.poses) for r in records] == [11, 31, 21]
+    assert [len(r.decisions) for r in records] == [30, 20]
+    assert [len(r.robot_path.poses) for r in records] == [31, 21]
     world.episode(4, steps=5)  # its END
-    assert wait_for(lambda: len(records) == 4, TIMEOUT)
+    assert wait_for(lambda: len(records) == 3, TIMEOUT)
     assert records[-1].episode.episode_id == 4 and records[-1].episode.event == EpisodeEvent.END
 
 

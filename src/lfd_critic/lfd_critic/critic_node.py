@@ -19,9 +19,10 @@ Serves:
                      learner_timeout, the learner refusing) changes nothing: not logged, not
                      published, and the learner is not called unless the ranges were valid.
 
-Publishes each episode once it is complete on lfd/episode_record (lfd_msgs/EpisodeRecord, what
-get_episode answers without the labels; reliable, transient local, depth 10), written as CDR
-bytes (messages.episode_record_cdr): the experiment reads its records there.
+Publishes each episode of publish_phases once it is complete on lfd/episode_record
+(lfd_msgs/EpisodeRecord, what get_episode answers without the labels; reliable, transient local,
+depth 10), written as CDR bytes (messages.episode_record_cdr): the experiment reads its records
+there.
 
 Restarts. Each episode, once complete, is kept in episode_dir (episode_archive.py), and again
 with its labels after each critique; a critic that starts reads them back, so that it serves,
@@ -151,6 +152,8 @@ class CriticNode(Node):
         decision_wait = declare(self, "decision_wait", 2.0, "s after an episode's END and its last "
                                 "decision that missing decisions are no longer waited for",
                                 at_least=0.0, apply=self._apply_decision_wait)
+        self.publish_phases = frozenset(declare(self, "publish_phases", ["critique"], "phases whose "
+                                                "complete episodes are published on lfd/episode_record"))
         learner_service = declare(self, "learner_service", "/learner/apply_critique",
                                   "the learner's service that applies per-step labels")
         self.learner_timeout = declare(self, "learner_timeout", 5.0, "s to wait for the learner's "
@@ -235,7 +238,8 @@ class CriticNode(Node):
 
     def _archive_completed(self) -> None:
         for episode_id in self.store.completed():
-            self._publish_record(episode_id)
+            if self.store.info(episode_id).phase in self.publish_phases:
+                self._publish_record(episode_id)
             self._archive(episode_id)
 
     def _publish_record(self, episode_id: int) -> None:
