@@ -71,7 +71,7 @@ from rclpy.node import Node
 from rclpy.qos import QoSProfile, ReliabilityPolicy
 
 from lfd_critic.critique_log import CritiqueEntry, CritiqueLog
-from lfd_critic.episode import DECISION_PHASES, EpisodeError, EpisodeStore
+from lfd_critic.episode import DECISION_PHASES, EpisodeError, EpisodeRecord, EpisodeStore
 from lfd_critic.episode_archive import ArchivedEpisode, EpisodeArchive
 from lfd_critic.errors import LfdCriticError
 from lfd_critic.messages import (
@@ -82,7 +82,8 @@ from lfd_critic.messages import (
 )
 from lfd_critic.ranges import RangeError, critiqued_steps, undecided_in_ranges
 from lfd_msgs.msg import Critique as CritiqueMsg
-from lfd_msgs.msg import Decision, EpisodeEvent, EpisodeRecord
+from lfd_msgs.msg import Decision, EpisodeEvent
+from lfd_msgs.msg import EpisodeRecord as EpisodeRecordMsg
 from lfd_msgs.srv import ApplyCritique, Critique, GetEpisode, ListEpisodes
 
 
@@ -188,7 +189,7 @@ class CriticNode(Node):
         self.inbox.subscribe(PoseStamped, "ball", inputs, self._on_ball)
         self.inbox.subscribe(Decision, "lfd/decision", inputs, self._on_decision)
         self.critique_publisher = self.create_publisher(CritiqueMsg, "lfd/critique", EVENT_QOS)
-        self.record_publisher = self.create_publisher(EpisodeRecord, "lfd/episode_record", RECORD_QOS)
+        self.record_publisher = self.create_publisher(EpisodeRecordMsg, "lfd/episode_record", RECORD_QOS)
         self.create_service(ListEpisodes, "~/list_episodes", self._on_list_episodes)
         self.create_service(GetEpisode, "~/get_episode", self._on_get_episode)
         self.create_service(Critique, "~/critique", self._on_critique)
@@ -238,26 +239,25 @@ class CriticNode(Node):
 
     def _archive_completed(self) -> None:
         for episode_id in self.store.completed():
-            if self.store.info(episode_id).phase in self.publish_phases:
-                self._publish_record(episode_id)
-            self._archive(episode_id)
+            try:
+                record = self.store.record(episode_id)
+            except EpisodeError as error:
+                self.get_logger().error(f"episode {episode_id} neither published nor kept: {error}",
+                                        throttle_duration_sec=5.0)
+                continue
+            if record.phase in self.publish_phases:
+                store = self.store
+                self.record_publisher.publish(episode_record_cdr(
+                    store.info(episode_id), record, store.memory_revisions(episode_id),
+                    store.frame_id(episode_id)))
+            self._archive(record)
 
-    def _publish_record(self, episode_id: int) -> None:
-        store = self.store
-        try:
-            data = episode_record_cdr(store.info(episode_id), store.record(episode_id),
-                                     store.memory_revisions(episode_id), store.frame_id(episode_id))
-        except EpisodeError as error:
-            self.get_logger().error(f"episode {episode_id} not published: {error}", throttle_duration_sec=5.0)
-            return
-        self.record_publisher.publish(data)
-
-    def _archive(self, episode_id: int) -> None:
+    def _archive(self, record: EpisodeRecord) -> None:
         if self.archive is None:
             return
-        store = self.store
+        store, episode_id = self.store, record.episode_id
         try:
-            self.archive.save(ArchivedEpisode(store.record(episode_id), store.frame_id(episode_id),
+            self.archive.save(ArchivedEpisode(record, store.frame_id(episode_id),
                                               store.memory_revisions(episode_id), store.labels(episode_id)))
         except (OSError, EpisodeError) as error:
             self.get_logger().error(f"episode {episode_id} not kept in {self.archive.directory}: {error}",
@@ -306,7 +306,7 @@ class CriticNode(Node):
             return response
 
         self.store.set_labels(episode_id, steps, labels)
-        self._archive(episode_id)
+        self._archive(record)
         response.steps_bad = sum(g < 1.0 for g in labels)
         response.steps_good = len(labels) - response.steps_bad
         response.datapoints_updated = len(answer.datapoint)

@@ -11,6 +11,7 @@ from lfd_learner.messages import (
     CdrWriter,
     cdr_array,
     cdr_byte_order,
+    cdr_text,
     decision_at,
     header_at,
     write_decision,
@@ -62,13 +63,13 @@ def episode_record_cdr(info: EpisodeInfo, record: EpisodeRecord, memory_revision
     stamps = record.stamps_ns.tolist()
     robot = [(x, y, *quaternion_from_yaw(theta)) for x, y, theta in record.robot.tolist()]
     ball = [(x, y, 0.0, 0.0, 0.0, 1.0) for x, y in record.ball.tolist()]
-    frame = frame_id.encode() + b"\x00"
-    pose = (("i", 1), ("I", 1), ("s", len(frame)), ("d", 7))  # a PoseStamped
+    frame = cdr_text(frame_id)
+    pose = (("i", 1), ("I", 1), ("s", frame[0]), ("d", 7))  # a PoseStamped
     for poses in (robot, ball):
         writer.header(stamps[-1] if stamps else 0, frame_id)
         writer.write((("I", 1),), len(stamps))
         for stamp, (x, y, *orientation) in zip(stamps, poses, strict=True):
-            writer.write(pose, *divmod(stamp, 1_000_000_000), len(frame), frame, x, y, 0.0, *orientation)
+            writer.write(pose, *divmod(stamp, 1_000_000_000), *frame, x, y, 0.0, *orientation)
     writer.write((("I", 1),), len(record.decisions))
     for step, revision in zip(record.decisions, memory_revisions, strict=True):
         write_decision(writer, step, record.episode_id, revision)

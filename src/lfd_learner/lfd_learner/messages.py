@@ -224,7 +224,7 @@ class CdrWriter:
 
     def header(self, stamp_ns: int, frame_id: str) -> None:
         """A std_msgs/Header."""
-        frame = _string(frame_id)
+        frame = cdr_text(frame_id)
         self.write((*_STAMP, ("s", frame[0])), *divmod(stamp_ns, 1_000_000_000), *frame)
 
     def bytes(self) -> bytes:
@@ -235,7 +235,8 @@ def _stamp(ns: int) -> tuple[bytes, int, int]:
     return (_LITTLE_ENDIAN, *divmod(ns, 1_000_000_000))
 
 
-def _string(text: str) -> tuple[int, bytes]:
+def cdr_text(text: str) -> tuple[int, bytes]:
+    """A string's length with its NUL and its bytes: the two values of an "s" field."""
     raw = text.encode() + b"\x00"
     return len(raw), raw
 
@@ -252,7 +253,7 @@ def odometry_cdr(stamp_ns: int, frame_id: str, child_frame_id: str, x: float, y:
                  v: float, omega: float) -> bytes:
     """A nav_msgs/Odometry of a planar pose and twist (v, omega in child_frame_id), with
     covariances of zero."""
-    frame, child = _string(frame_id), _string(child_frame_id)
+    frame, child = cdr_text(frame_id), cdr_text(child_frame_id)
     layout = _layout((("s", frame[0]), ("s", child[0]), ("d", 7), ("z", 36), ("d", 6), ("z", 36)))
     return layout.pack(*_stamp(stamp_ns), *frame, *child, x, y, 0.0, *quaternion_from_yaw(yaw), v,
                        0.0, 0.0, 0.0, 0.0, omega)
@@ -260,7 +261,7 @@ def odometry_cdr(stamp_ns: int, frame_id: str, child_frame_id: str, x: float, y:
 
 def point_pose_cdr(stamp_ns: int, frame_id: str, x: float, y: float) -> bytes:
     """A geometry_msgs/PoseStamped at (x, y, 0), unrotated."""
-    frame = _string(frame_id)
+    frame = cdr_text(frame_id)
     return _layout((("s", frame[0]), ("d", 7))).pack(*_stamp(stamp_ns), *frame, x, y, 0.0, 0.0,
                                                       0.0, 0.0, 1.0)
 
@@ -273,7 +274,7 @@ def command_cdr(command: Command, stamp_ns: int | None = None, frame_id: str = "
     twist = (float(command.v), 0.0, 0.0, 0.0, 0.0, float(command.omega))
     if stamp_ns is None:
         return _TWIST.pack(_LITTLE_ENDIAN, *twist)
-    frame = _string(frame_id)
+    frame = cdr_text(frame_id)
     return _layout((("s", frame[0]), ("d", 6))).pack(*_stamp(stamp_ns), *frame, *twist)
 
 

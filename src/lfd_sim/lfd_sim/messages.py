@@ -3,7 +3,7 @@ simulator and the critic."""
 
 from __future__ import annotations
 
-from lfd_learner.messages import CdrWriter, cdr_array, cdr_stamp, cdr_string, to_ns, to_time
+from lfd_learner.messages import CdrWriter, cdr_array, cdr_stamp, cdr_string, cdr_text, to_ns, to_time
 
 from lfd_msgs.msg import EpisodeEvent
 from lfd_msgs.msg import InitialCondition as InitialConditionMsg
@@ -67,12 +67,12 @@ def episode_info_at(data: bytes, order: str, offset: int) -> tuple[EpisodeInfo, 
 def write_episode_event(writer: CdrWriter, info: EpisodeInfo) -> None:
     """episode_event_msg(info), within a message."""
     initial = info.initial
-    phase, condition_set = (text.encode() + b"\x00" for text in (info.phase, initial.set))
+    phase, condition_set = cdr_text(info.phase), cdr_text(initial.set)
     end = (0, 0) if info.end_ns is None else divmod(info.end_ns, 1_000_000_000)
-    writer.write((("B", 1), ("I", 1), ("s", len(phase)), ("s", len(condition_set)), ("I", 1), ("d", 7),
+    writer.write((("B", 1), ("I", 1), ("s", phase[0]), ("s", condition_set[0]), ("I", 1), ("d", 7),
                   ("B", 1), ("i", 1), ("I", 1), ("i", 1), ("I", 1), ("I", 1)),
                  EpisodeEvent.START if info.end_ns is None else EpisodeEvent.END, info.episode_id,
-                 len(phase), phase, len(condition_set), condition_set, initial.index, initial.ball_x,
+                 *phase, *condition_set, initial.index, initial.ball_x,
                  initial.ball_y, initial.ball_vx, initial.ball_vy, initial.robot_x, initial.robot_y,
                  initial.robot_theta, int(info.outcome), *divmod(info.start_ns, 1_000_000_000), *end,
                  info.steps)
